@@ -129,3 +129,143 @@ class StatusText:
 
 MissionMessage = (MissionCount | MissionRequestList | MissionRequest | MissionItemMessage
                   | MissionAck | MissionClearAll | MissionSetCurrent | MissionCurrent | StatusText)
+
+
+# --- Vehicle state, commands and telemetry (non-mission messages the bridge needs) ---
+
+
+class CommandResult(IntEnum):
+    """MAV_RESULT, the outcome a COMMAND_ACK reports."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+    CANCELLED = 6
+    COMMAND_LONG_ONLY = 7
+    COMMAND_INT_ONLY = 8
+    COMMAND_UNSUPPORTED_MAV_FRAME = 9
+
+
+# MAV_MODE_FLAG_SAFETY_ARMED: the one base_mode bit that says motors may spin.
+MODE_FLAG_SAFETY_ARMED = 128
+# MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: custom_mode carries the autopilot's own mode number.
+MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """HEARTBEAT: who the sender is (MAV_TYPE, MAV_AUTOPILOT) and its mode and state."""
+
+    address: Address
+    type: int
+    autopilot: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+    mavlink_version: int = 3
+
+    @property
+    def armed(self) -> bool:
+        """Whether the vehicle reports its motors armed."""
+        return bool(self.base_mode & MODE_FLAG_SAFETY_ARMED)
+
+
+@dataclass(frozen=True)
+class CommandLong:
+    """COMMAND_LONG: a MAV_CMD with its seven float parameters."""
+
+    address: Address
+    command: int
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    param5: float = 0.0
+    param6: float = 0.0
+    param7: float = 0.0
+    confirmation: int = 0
+
+
+@dataclass(frozen=True)
+class CommandAck:
+    """COMMAND_ACK: the vehicle's answer to a command."""
+
+    address: Address
+    command: int
+    result: CommandResult | int
+
+
+@dataclass(frozen=True)
+class GlobalPositionInt:
+    """GLOBAL_POSITION_INT: the fused position, velocity (NED) and heading.
+
+    `heading_deg` is None when the vehicle does not know it.
+    """
+
+    address: Address
+    time_boot_ms: int
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    relative_alt_m: float
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    vz_mps: float = 0.0
+    heading_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class MissionItemReached:
+    """MISSION_ITEM_REACHED: the vehicle has reached (or completed) item `seq`."""
+
+    address: Address
+    seq: int
+
+
+@dataclass(frozen=True)
+class SysStatus:
+    """SYS_STATUS, the battery part; None where the vehicle reports 'unknown'."""
+
+    address: Address
+    voltage_v: float | None
+    current_a: float | None = None
+    battery_remaining_pct: int | None = None
+
+
+@dataclass(frozen=True)
+class BatteryStatus:
+    """BATTERY_STATUS for one battery; None where the vehicle reports 'unknown'."""
+
+    address: Address
+    battery_id: int
+    voltage_v: float | None
+    current_a: float | None = None
+    consumed_mah: float | None = None
+    remaining_pct: int | None = None
+    temperature_c: float | None = None
+
+
+@dataclass(frozen=True)
+class SetMode:
+    """SET_MODE: switch the target system to a base/custom mode (target component unused)."""
+
+    address: Address
+    base_mode: int
+    custom_mode: int
+
+
+@dataclass(frozen=True)
+class OtherMessage:
+    """Any valid MAVLink message we have no value type for, kept only by name."""
+
+    address: Address
+    name: str
+
+
+VehicleMessage = (Heartbeat | CommandLong | CommandAck | GlobalPositionInt | MissionItemReached
+                  | SysStatus | BatteryStatus | SetMode)
+
+Message = MissionMessage | VehicleMessage | OtherMessage

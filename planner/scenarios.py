@@ -18,15 +18,18 @@ class Scenario:
 
 
 def paper_20x20() -> Scenario:
-    """The paper's main case: 1 km x 1 km, 50 m cells, 4 UAVs from one ground base station."""
+    """The paper's main case: 1 km x 1 km, 50 m cells, 4 UAVs from one ground base station.
+
+    Zones sit on 100 m boundaries, where the 2 x 2-cell survey blocks meet.
+    """
     width = 1000.0
     area = Area(
         rows=20, cols=20, cell_size_m=50.0,
         terrain=Terrain.shekel(width, width, peak_m=30.0, resolution_m=10.0),
         zones=(
-            Zone.rectangle("zone-1", 250.0, 600.0, 350.0, 750.0),
-            Zone.rectangle("zone-2", 650.0, 250.0, 800.0, 350.0),
-            Zone.rectangle("zone-3", 500.0, 450.0, 600.0, 550.0),
+            Zone.rectangle("zone-1", 200.0, 600.0, 300.0, 800.0),
+            Zone.rectangle("zone-2", 600.0, 200.0, 800.0, 300.0),
+            Zone.rectangle("zone-3", 500.0, 400.0, 600.0, 600.0),
         ),
         base_station_m=(500.0, 0.0),
         origin=Origin(47.397742, 8.545594, 488.0),
@@ -44,9 +47,9 @@ def paper_30x30() -> Scenario:
         rows=30, cols=30, cell_size_m=100.0,
         terrain=Terrain.shekel(width, width, peak_m=40.0, resolution_m=25.0),
         zones=(
-            Zone.rectangle("zone-1", 700.0, 1900.0, 1000.0, 2300.0),
-            Zone.rectangle("zone-2", 2000.0, 700.0, 2400.0, 1000.0),
-            Zone.rectangle("zone-3", 1400.0, 1400.0, 1700.0, 1700.0),
+            Zone.rectangle("zone-1", 600.0, 1800.0, 1000.0, 2200.0),
+            Zone.rectangle("zone-2", 2000.0, 600.0, 2400.0, 1000.0),
+            Zone.rectangle("zone-3", 1400.0, 1400.0, 1600.0, 1600.0),
         ),
         base_station_m=(1500.0, 0.0),
         origin=Origin(47.397742, 8.545594, 488.0),
@@ -61,7 +64,7 @@ def large() -> Scenario:
     """A scale case beyond the paper: 100 x 100 cells of 50 m, 16 UAVs."""
     width = 5000.0
     zones = tuple(
-        Zone.rectangle(f"zone-{k + 1}", x, y, x + 200.0, y + 150.0)
+        Zone.rectangle(f"zone-{k + 1}", x, y, x + 200.0, y + 200.0)
         for k, (x, y) in enumerate([(1000, 3500), (3500, 1000), (2400, 2400),
                                     (600, 1200), (3800, 3900)])
     )

@@ -1,0 +1,232 @@
+"""The survey lattice: the points a coverage path threads, and how the area is shared out.
+
+A lane flown along a lattice line surveys a band of `block` rows (or columns) of cells,
+because every cell centre in the band lies within the sensor radius of the line. Visiting
+every lattice node therefore surveys every cell, the idea behind spanning-tree coverage.
+Snapping PSO waypoints to the lattice keeps the swarm from wasting swath on half-lanes.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from planner.area import Area
+
+
+@dataclass(frozen=True)
+class SurveyLattice:
+    """Lattice nodes at offset + k * spacing on both axes, and the cells each node surveys."""
+
+    spacing_m: float
+    offset_m: float
+    block: int
+    node_x_m: np.ndarray
+    node_y_m: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Number of node rows (along y) and node columns (along x)."""
+        return len(self.node_y_m), len(self.node_x_m)
+
+    def node_xy_m(self) -> np.ndarray:
+        """All node positions, shape (node_rows, node_cols, 2)."""
+        xx, yy = np.meshgrid(self.node_x_m, self.node_y_m)
+        return np.stack([xx, yy], axis=-1)
+
+    def snap_m(self, xy_m: np.ndarray) -> np.ndarray:
+        """Nearest lattice node of each point (..., 2)."""
+        xy = np.asarray(xy_m, dtype=float)
+        i = np.clip(np.rint((xy[..., 0] - self.offset_m) / self.spacing_m), 0,
+                    len(self.node_x_m) - 1)
+        j = np.clip(np.rint((xy[..., 1] - self.offset_m) / self.spacing_m), 0,
+                    len(self.node_y_m) - 1)
+        return np.stack([self.offset_m + i * self.spacing_m,
+                         self.offset_m + j * self.spacing_m], axis=-1)
+
+
+def survey_lattice(area: Area) -> SurveyLattice:
+    """The coarsest lattice whose node blocks are fully surveyed from the node."""
+    cell = area.cell_size_m
+    r = area.constraints.sensor_radius_m
+    block = 1
+    # A block of b x b cells is surveyed from its centre when its corner cell centre,
+    # (b - 1) / 2 cells away on both axes, is within the sensor radius.
+    while np.hypot(*(np.array([block, block]) * cell / 2.0)) <= r + 1e-9:
+        block += 1
+    spacing = block * cell
+    offset = spacing / 2.0
+    nx = int(np.ceil(area.cols / block))
+    ny = int(np.ceil(area.rows / block))
+    xs = np.minimum(offset + np.arange(nx) * spacing, area.width_m - cell / 2.0)
+    ys = np.minimum(offset + np.arange(ny) * spacing, area.height_m - cell / 2.0)
+    if block == 1:
+        xs = (np.arange(area.cols) + 0.5) * cell
+        ys = (np.arange(area.rows) + 0.5) * cell
+    return SurveyLattice(spacing, offset if block > 1 else cell / 2.0, block, xs, ys)
+
+
+def partition_cells(area: Area, vehicles: int, required: np.ndarray) -> np.ndarray:
+    """Share the required cells among vehicles as pie slices of equal count around the centre.
+
+    Every slice reaches the area's edge, so each vehicle can survey its part of the
+    high-importance edge ring first. Returns an int (rows, cols) of owner index, -1 where
+    nothing is required.
+    """
+    owner = np.full((area.rows, area.cols), -1, dtype=np.int32)
+    centres = area.cell_centres_m()
+    cx, cy = area.width_m / 2.0, area.height_m / 2.0
+    bx, by = area.base_station_m
+    # Start the angular sweep opposite the base station so the slices adjacent to the base
+    # (short transit) and the far ones (long transit) alternate in the vehicle order.
+    start = np.arctan2(by - cy, bx - cx) + np.pi
+    angle = np.mod(np.arctan2(centres[..., 1] - cy, centres[..., 0] - cx) - start, 2 * np.pi)
+    flat = np.flatnonzero(required.ravel())
+    order = flat[np.argsort(angle.ravel()[flat], kind="stable")]
+    for k, chunk in enumerate(np.array_split(order, vehicles)):
+        owner.ravel()[chunk] = k
+    return owner
+
+
+def segment_hits_zones(a_m: np.ndarray, b_m: np.ndarray, zones: shapely.Geometry | None,
+                       ) -> np.ndarray:
+    """Whether each horizontal segment a->b (arrays (..., 2)) enters a zone's interior."""
+    a = np.asarray(a_m, dtype=float).reshape(-1, 2)
+    b = np.asarray(b_m, dtype=float).reshape(-1, 2)
+    if zones is None:
+        return np.zeros(len(a), dtype=bool)
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    same = np.all(np.isclose(a, b), axis=1)
+    lines[same] = shapely.points(a[same])
+    return shapely.intersects(zones, lines) & ~shapely.touches(zones, lines)
+
+
+def route_m(a_m: np.ndarray, b_m: np.ndarray, zones: shapely.Geometry | None,
+            width_m: float, height_m: float, step_m: float) -> np.ndarray:
+    """A short zone-free horizontal route from a to b: straight when clear, else via a grid.
+
+    Returns the points after `a` up to and including `b`, shape (k, 2).
+    """
+    a = np.asarray(a_m, dtype=float)
+    b = np.asarray(b_m, dtype=float)
+    if not segment_hits_zones(a, b, zones)[0]:
+        return b[None, :]
+    # Dijkstra over an 8-connected grid of points clear of the zones, then keep only the
+    # corners that line of sight needs.
+    xs = np.arange(step_m / 2, width_m, step_m)
+    ys = np.arange(step_m / 2, height_m, step_m)
+    xx, yy = np.meshgrid(xs, ys)
+    pts = np.stack([xx.ravel(), yy.ravel()], axis=1)
+    free = ~shapely.intersects(zones, shapely.points(pts)) if zones is not None else np.ones(
+        len(pts), bool)
+    ny, nx = len(ys), len(xs)
+
+    def index_of(p: np.ndarray) -> int:
+        d = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1])
+        d[~free] = np.inf
+        order = np.argsort(d)
+        for k in order[:16]:
+            if not segment_hits_zones(p, pts[k], zones)[0]:
+                return int(k)
+        return int(order[0])
+
+    start, goal = index_of(a), index_of(b)
+    dist = {start: 0.0}
+    prev: dict[int, int] = {}
+    heap = [(0.0, start)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u == goal:
+            break
+        if d > dist.get(u, np.inf):
+            continue
+        j, i = divmod(u, nx)
+        for dj in (-1, 0, 1):
+            for di in (-1, 0, 1):
+                jj, ii = j + dj, i + di
+                if (dj or di) and 0 <= jj < ny and 0 <= ii < nx:
+                    v = jj * nx + ii
+                    if not free[v] or segment_hits_zones(pts[u], pts[v], zones)[0]:
+                        continue
+                    nd = d + step_m * np.hypot(di, dj)
+                    if nd < dist.get(v, np.inf):
+                        dist[v] = nd
+                        prev[v] = u
+                        heapq.heappush(heap, (nd, v))
+    chain = [goal]
+    while chain[-1] != start and chain[-1] in prev:
+        chain.append(prev[chain[-1]])
+    waypoints = [a] + [pts[k] for k in reversed(chain)] + [b]
+    # Line-of-sight smoothing: from each kept point jump to the farthest visible one.
+    kept = [waypoints[0]]
+    k = 0
+    while k < len(waypoints) - 1:
+        far = k + 1
+        for m in range(len(waypoints) - 1, k, -1):
+            if not segment_hits_zones(waypoints[k], waypoints[m], zones)[0]:
+                far = m
+                break
+        kept.append(waypoints[far])
+        k = far
+    return np.asarray(kept[1:])
+
+
+def turn_angles_deg(path_m: np.ndarray) -> np.ndarray:
+    """Turn at each interior vertex between successive non-zero 3-D segments."""
+    seg = np.diff(np.asarray(path_m, dtype=float), axis=0)
+    seg = seg[np.linalg.norm(seg, axis=1) > 1e-9]
+    if len(seg) < 2:
+        return np.zeros(0)
+    u = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+    cos = np.clip(np.sum(u[:-1] * u[1:], axis=1), -1.0, 1.0)
+    return np.degrees(np.arccos(cos))
+
+
+def limit_turns(path_m: np.ndarray, max_turn_deg: float, zones: shapely.Geometry | None,
+                width_m: float, height_m: float, lead_m: float) -> np.ndarray:
+    """Insert corner points where a turn exceeds `max_turn_deg`, splitting it into legal turns.
+
+    At an offending vertex the vehicle first carries on, turning only `max_turn_deg`, for
+    `lead_m`; the rest of the turn happens at the new point. Points that would leave the
+    area or enter a zone are tried at the other side and shorter leads.
+    """
+    path = [np.asarray(p, dtype=float) for p in path_m]
+    limit = np.radians(max_turn_deg) - 1e-6
+    k = 1
+    guard = 0
+    while k < len(path) - 1 and guard < 10 * len(path) + 100:
+        guard += 1
+        a, v, b = path[k - 1], path[k], path[k + 1]
+        u_in = v - a
+        u_out = b - v
+        if np.linalg.norm(u_in[:2]) < 1e-9 or np.linalg.norm(u_out[:2]) < 1e-9:
+            k += 1
+            continue
+        cos = np.dot(u_in, u_out) / (np.linalg.norm(u_in) * np.linalg.norm(u_out))
+        if np.arccos(np.clip(cos, -1, 1)) <= limit:
+            k += 1
+            continue
+        heading = np.arctan2(u_in[1], u_in[0])
+        cross = u_in[0] * u_out[1] - u_in[1] * u_out[0]
+        sides = [1.0, -1.0] if cross >= 0 else [-1.0, 1.0]
+        inserted = False
+        for scale in (1.0, 0.5, 0.25):
+            for side in sides:
+                turn = heading + side * (limit - 1e-3)
+                w = v.copy()
+                w[:2] = v[:2] + scale * lead_m * np.array([np.cos(turn), np.sin(turn)])
+                if not (0 <= w[0] <= width_m and 0 <= w[1] <= height_m):
+                    continue
+                if segment_hits_zones(v[:2], w[:2], zones)[0] or segment_hits_zones(
+                        w[:2], b[:2], zones)[0]:
+                    continue
+                path.insert(k + 1, w)
+                inserted = True
+                break
+            if inserted:
+                break
+        k += 1
+    return np.asarray(path)

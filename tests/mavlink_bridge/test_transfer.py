@@ -612,6 +612,17 @@ def test_memory_vehicle_round_trip_on_a_perfect_link() -> None:
     assert clear.state is TransferState.DONE and link.vehicle.lists[MissionType.MISSION] == []
 
 
+def test_1000_items_round_trip_through_the_memory_vehicle() -> None:
+    link = lossy_link(5, drop=0.0, duplicate=0.1, reorder=0.0)
+    up = UploadTransfer(US, MissionType.MISSION, make_items(1000))
+    link.run(up, max_ticks=5000)
+    down = DownloadTransfer(US, MissionType.MISSION)
+    link.run(down, max_ticks=5000)
+    assert up.state is TransferState.DONE and down.state is TransferState.DONE
+    assert down.items == up.items
+    assert down.stats.duplicates_ignored > 0  # duplicated items were dropped, not stored
+
+
 @pytest.mark.parametrize("mission_type", list(MissionType))
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_round_trip_through_a_lossy_link(mission_type: MissionType, seed: int) -> None:
@@ -633,22 +644,70 @@ def test_round_trip_through_a_lossy_link(mission_type: MissionType, seed: int) -
     assert up_ticks + down_ticks < 4000
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+def assert_ended_honestly(transfer: UploadTransfer | DownloadTransfer) -> None:
+    """Either done, or failed in one of the ways a lossy link can make a transfer fail."""
+    if transfer.state is TransferState.DONE:
+        assert transfer.error is None
+        return
+    assert transfer.state is TransferState.FAILED
+    error = transfer.error
+    assert error is not None
+    # Silence through every retry, or the vehicle refusing because a late duplicate
+    # MISSION_COUNT restarted its receiver (ArduPilot does the same); never anything else.
+    assert isinstance(error, MissionTimeout) or error.result is MissionResult.DENIED, error
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(seed=st.integers(min_value=0, max_value=2**32 - 1),
        n_items=st.integers(min_value=0, max_value=12),
        mission_type=st.sampled_from(list(MissionType)),
-       drop=st.floats(min_value=0.0, max_value=0.3))
-def test_round_trip_property_over_loss_seeds(seed: int, n_items: int,
-                                             mission_type: MissionType, drop: float) -> None:
+       drop=st.floats(min_value=0.0, max_value=0.35))
+def test_lossy_round_trip_never_corrupts_and_always_ends(seed: int, n_items: int,
+                                                         mission_type: MissionType,
+                                                         drop: float) -> None:
     link = lossy_link(seed, drop=drop, duplicate=0.15, reorder=0.15)
     up = UploadTransfer(US, mission_type, make_items(n_items, mission_type))
-    link.run(up, max_ticks=3000)
-    assert up.state is TransferState.DONE, up.error
+    link.run(up, max_ticks=3000)  # raises if it has not ended by then
+    assert_ended_honestly(up)
+    if up.state is TransferState.DONE:
+        assert link.vehicle.lists[mission_type] == list(up.items)
     down = DownloadTransfer(US, mission_type)
     link.run(down, max_ticks=3000)
-    assert down.state is TransferState.DONE, down.error
+    assert_ended_honestly(down)
+    if down.state is TransferState.DONE:
+        assert down.items == tuple(link.vehicle.lists[mission_type])
+        assert [i.seq for i in down.items] == list(range(len(down.items)))
+    assert up.stats.messages_sent + down.stats.messages_sent == link.up.sent
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(seed=st.integers(min_value=0, max_value=2**32 - 1),
+       n_items=st.integers(min_value=0, max_value=12),
+       mission_type=st.sampled_from(list(MissionType)))
+def test_reordering_without_loss_always_round_trips(seed: int, n_items: int,
+                                                    mission_type: MissionType) -> None:
+    # Reordering delays stay under the 1.5 s timeout, so nothing may fail.
+    link = lossy_link(seed, drop=0.0, duplicate=0.0, reorder=0.3)
+    up = UploadTransfer(US, mission_type, make_items(n_items, mission_type))
+    link.run(up, max_ticks=3000)
+    down = DownloadTransfer(US, mission_type)
+    link.run(down, max_ticks=3000)
+    assert up.state is TransferState.DONE and down.state is TransferState.DONE
     assert down.items == up.items
-    assert len({i.seq for i in down.items}) == n_items
+
+
+def test_late_duplicate_count_makes_the_vehicle_deny_a_download() -> None:
+    vehicle = MemoryVehicle()
+    link = lossy_link(0, drop=0.0, duplicate=0.0, reorder=0.0, vehicle=vehicle)
+    up = UploadTransfer(US, MissionType.MISSION, make_items(2))
+    link.run(up, max_ticks=50)
+    assert up.state is TransferState.DONE
+    # The copy of our MISSION_COUNT that took the long way round.
+    vehicle.on_message(MissionCount(US, 2), link.now_s)
+    down = DownloadTransfer(US, MissionType.MISSION)
+    link.run(down, max_ticks=50)
+    assert down.error is not None and down.error.result is MissionResult.DENIED
+    assert vehicle.lists[MissionType.MISSION] == list(up.items)  # nothing overwritten
 
 
 def test_lossy_channel_is_reproducible_from_its_seed() -> None:

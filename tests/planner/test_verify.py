@@ -484,3 +484,17 @@ def test_coverage_equals_brute_force(points, radius, rows, cols):
     report = verify_plan(doc)
     assert report.coverage == pytest.approx(covered.mean(), abs=1e-15)
     assert report.uncovered_cells == tuple((int(r), int(c)) for r, c in np.argwhere(~covered))
+
+
+def test_candidate_chunking_does_not_change_results(monkeypatch):
+    import planner.verify as verify
+
+    rng = np.random.default_rng(3)
+    path = np.column_stack([rng.uniform(0, 60, 12), rng.uniform(0, 40, 12), np.full(12, 20.0)])
+    doc = make_doc(rows=4, cols=6, sensor_radius_m=7.0, vehicles=[vehicle("u", path)])
+    whole = first_coverage_times(doc)
+    monkeypatch.setattr(verify, "_CANDIDATE_CHUNK", 5)
+    chunked = first_coverage_times(doc)
+    np.testing.assert_array_equal(np.isnan(whole), np.isnan(chunked))
+    np.testing.assert_array_equal(whole[~np.isnan(whole)], chunked[~np.isnan(chunked)])
+    assert np.isfinite(whole).sum() > 5

@@ -410,18 +410,28 @@ def _grid_route(p: np.ndarray, d_in: int | None, q: np.ndarray, d_out: int | Non
 
 @dataclass(frozen=True)
 class _Flight:
-    """One vehicle's horizontal path (k, 2), pad to pad."""
+    """One vehicle's horizontal path (k, 2), pad to pad, with its transit legs' lengths."""
 
     points_m: np.ndarray
+    head_m: float
+    tail_m: float
+
+    @property
+    def length_m(self) -> float:
+        """Horizontal length of the whole flight."""
+        return float(np.linalg.norm(np.diff(self.points_m, axis=0), axis=1).sum())
 
 
 def _split(route: _Route, pads: np.ndarray, world: _World) -> list[_Flight]:
     """Cut the sweep into len(pads) contiguous stretches minimising the longest pad-to-pad flight.
 
     Cuts fall inside lane segments (roughly a cell apart), where the heading is known on both
-    sides. The search binary-searches the longest flight, assigning each vehicle greedily the
-    longest stretch that fits; transit to and from a pad is estimated by the axis-aligned
-    distance, which is what the connectors fly when no zone stands in the way.
+    sides. For given transit costs the best cuts come from a binary search on the longest
+    flight, each vehicle greedily taking the longest stretch that fits (optimal here, since a
+    transit changes no faster than the stretch it replaces). Transit is first estimated as the
+    axis-aligned distance plus a detour around any zone standing on the straight way; the
+    connectors actually flown then correct the estimate at the cuts chosen, a few rounds, and
+    the best real split is kept.
     """
     n = len(pads)
     arc = route.arc_m
@@ -433,22 +443,44 @@ def _split(route: _Route, pads: np.ndarray, world: _World) -> list[_Flight]:
     cuts.append(float(arc[-1]))
     s = np.unique(np.array(cuts))
     at = _point_at(route, s)
-    transit = np.abs(at[None, :, :] - pads[:, None, :]).sum(axis=2)  # (vehicles, cuts)
+    estimate = np.abs(at[None, :, :] - pads[:, None, :]).sum(axis=2) + _detour_m(at, pads, world)
+    t_in, t_out = estimate.copy(), estimate.copy()  # (vehicles, cuts)
+
+    best_flights: list[_Flight] = []
+    best_cost = math.inf
+    for _ in range(4):
+        bounds = _cut(s, t_in, t_out) + [len(s) - 1]
+        flights, cost = [], 0.0
+        for v in range(n):
+            a, b = bounds[v], bounds[v + 1]
+            flight = _fly(route, s[a], s[b], pads[v], world)
+            flights.append(flight)
+            cost = max(cost, flight.length_m)
+            if b > a:
+                t_in[v, a], t_out[v, b] = flight.head_m, flight.tail_m
+        if cost < best_cost - 1e-6:
+            best_flights, best_cost = flights, cost
+    return best_flights
+
+
+def _cut(s: np.ndarray, t_in: np.ndarray, t_out: np.ndarray) -> list[int]:
+    """First cut index of each vehicle minimising the longest t_in + stretch + t_out."""
+    n = len(t_in)
 
     def assign(limit: float) -> list[int] | None:
         starts = [0]
         for v in range(n - 1):
             c = starts[-1]
-            fits = np.flatnonzero(transit[v, c] + s[c:] - s[c] + transit[v, c:] <= limit)
+            fits = np.flatnonzero(t_in[v, c] + s[c:] - s[c] + t_out[v, c:] <= limit)
             if len(fits) == 0:
                 return None
             starts.append(c + int(fits[-1]))
         c = starts[-1]
-        if transit[n - 1, c] + s[-1] - s[c] + transit[n - 1, -1] > limit:
+        if t_in[n - 1, c] + s[-1] - s[c] + t_out[n - 1, -1] > limit:
             return None
         return starts
 
-    lo, hi = 0.0, float(transit[0, 0] + s[-1] + transit[0, -1])
+    lo, hi = 0.0, float(t_in[0, 0] + s[-1] + t_out[0, -1])
     best = assign(hi)
     for _ in range(60):
         if hi - lo < 0.5:
@@ -460,12 +492,22 @@ def _split(route: _Route, pads: np.ndarray, world: _World) -> list[_Flight]:
         else:
             hi, best = mid, got
     assert best is not None
-    bounds = best + [len(s) - 1]
-    flights = []
-    for v in range(n):
-        a, b = bounds[v], bounds[v + 1]
-        flights.append(_Flight(_fly(route, s[a], s[b], pads[v], world)))
-    return flights
+    return best
+
+
+def _detour_m(at: np.ndarray, pads: np.ndarray, world: _World) -> np.ndarray:
+    """Extra transit to step the straight climb from the pads' row to each point around zones."""
+    if world.lane_block is None:
+        return np.zeros(len(at))
+    boxes = shapely.bounds(shapely.get_parts(world.lane_block))  # (zones, 4)
+    y_pad = float(pads[0, 1])
+    lo_y = np.minimum(at[:, 1], y_pad)[:, None]
+    hi_y = np.maximum(at[:, 1], y_pad)[:, None]
+    x = at[:, 0][:, None]
+    blocks = ((boxes[None, :, 1] < hi_y) & (boxes[None, :, 3] > lo_y)
+              & (boxes[None, :, 0] < x) & (boxes[None, :, 2] > x))
+    side = np.minimum(x - boxes[None, :, 0], boxes[None, :, 2] - x)
+    return np.where(blocks, 2.0 * side, 0.0).max(axis=1)
 
 
 def _point_at(route: _Route, s: np.ndarray) -> np.ndarray:
@@ -473,10 +515,10 @@ def _point_at(route: _Route, s: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(s, route.arc_m, route.points_m[:, k]) for k in range(2)], axis=1)
 
 
-def _fly(route: _Route, s0: float, s1: float, pad: np.ndarray, world: _World) -> np.ndarray:
-    """Pad -> the route from arc length s0 to s1 -> pad, as one polyline."""
+def _fly(route: _Route, s0: float, s1: float, pad: np.ndarray, world: _World) -> _Flight:
+    """Pad -> the route from arc length s0 to s1 -> pad."""
     if s1 - s0 < _EPS_M:
-        return np.array([pad])
+        return _Flight(np.array([pad]), 0.0, 0.0)
     arc = route.arc_m
     inner = np.flatnonzero((arc > s0 + _EPS_M) & (arc < s1 - _EPS_M))
     a, b = _point_at(route, np.array([s0, s1]))
@@ -484,7 +526,9 @@ def _fly(route: _Route, s0: float, s1: float, pad: np.ndarray, world: _World) ->
     body = _simplify(body)
     head = _connect(pad, None, body[0], _heading_of(body[0], body[1]), world)
     tail = _connect(body[-1], _heading_of(body[-2], body[-1]), pad, None, world)
-    return _simplify(np.vstack([head, body[1:], tail[1:]]))
+    return _Flight(_simplify(np.vstack([head, body[1:], tail[1:]])),
+                   float(np.abs(np.diff(head, axis=0)).sum()),
+                   float(np.abs(np.diff(tail, axis=0)).sum()))
 
 
 # --------------------------------------------------------------------------- timing

@@ -17,9 +17,9 @@ from planner.terrain import Terrain
 
 
 def _flat_area(rows: int, cols: int, zones: list[Zone], base: tuple[float, float],
-               cell: float = 50.0) -> Area:
+               cell: float = 50.0, alt_max_m: float = 75.0) -> Area:
     return Area(rows, cols, cell, Terrain.flat(cols * cell, rows * cell), tuple(zones), base,
-                constraints=Constraints())
+                constraints=Constraints(alt_max_m=alt_max_m))
 
 
 HAND_MADE = {
@@ -34,6 +34,9 @@ HAND_MADE = {
                                  (350.0, 0.0)), 3),
     "wall-from-edge": (_flat_area(9, 9, [Zone.rectangle("wall", 0, 240, 300, 260)],
                                   (400.0, 0.0)), 2),
+    # Only one 6 m layer fits under 12 m: all four share it and are kept apart in time alone.
+    "one-layer": (_flat_area(12, 12, [Zone.rectangle("z", 200, 250, 350, 400)], (300.0, 0.0),
+                             alt_max_m=12.0), 4),
 }
 
 CASES = {name: (lambda n=name: (scenario(n).area, scenario(n).vehicles))
@@ -82,6 +85,28 @@ def _least_distance(pa: np.ndarray, ta: np.ndarray, pb: np.ndarray, tb: np.ndarr
             u = min(1.0, max(0.0, -(d0 @ v) / (v @ v)))
             best = min(best, float(np.linalg.norm(d0 + u * v)))
     return best
+
+
+def test_least_distance_check_by_hand() -> None:
+    # A flies east along y = 0, B north along x = 50, both at 10 m/s and 10 m up. Started
+    # together they meet at (50, 0) at t = 5 s; B a second late, the gap (10 t - 50, 60 - 10 t)
+    # is smallest at t = 5.5 s: (5, 5), 7.07 m.
+    pa = np.array([[0.0, 0.0, 10.0], [100.0, 0.0, 10.0]])
+    pb = np.array([[50.0, -50.0, 10.0], [50.0, 50.0, 10.0]])
+    assert _least_distance(pa, _timed(pa, 0.0, 10.0), pb, _timed(pb, 0.0, 10.0)) == 0.0
+    got = _least_distance(pa, _timed(pa, 0.0, 10.0), pb, _timed(pb, 1.0, 10.0))
+    assert got == pytest.approx(math.sqrt(50.0))
+    # Never airborne together: no constraint.
+    assert _least_distance(pa, _timed(pa, 0.0, 10.0), pb, _timed(pb, 20.0, 10.0)) == math.inf
+
+
+def test_one_layer_fleet_is_spread_in_time() -> None:
+    plan = _PLANS.get("one-layer") or plan_lawnmower(HAND_MADE["one-layer"][0], 4)
+    starts = sorted(v.start_time_s for v in plan.vehicles)
+    assert {v.path_m[0, 2] for v in plan.vehicles} == {6.0}
+    # Distinct starts, each a whole number of 2 s staggers (2 * 10 m at 10 m/s).
+    assert len(set(starts)) == 4 and starts[0] == 0.0
+    assert all(float(s / 2.0).is_integer() for s in starts)
 
 
 def test_every_required_cell_is_covered(planned: Plan) -> None:

@@ -150,14 +150,13 @@ class VehicleEndpoint:
             return []
         kind = msg.get_type()
         self.received[kind] = self.received.get(kind, 0) + 1
-        out = self.vehicle.on_message(msg, wall_s, sim_s)
+        packets = self._encode(self.vehicle.on_message(msg, wall_s, sim_s))
         if kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
             self.items_received += 1
             limit = self._silent_after_items
             if limit is not None and self.items_received >= limit:
-                self.silent = True
-                return []
-        return self._encode(out)
+                self.silent = True  # the answer to item N still goes out, nothing after it
+        return packets
 
     def tick(self, wall_s: float, sim_s: float) -> list[bytes]:
         """Advance the vehicle; return the packets to send."""

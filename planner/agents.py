@@ -13,9 +13,19 @@ import shapely
 
 from planner.area import Area, sai_levels
 from planner.bresenham import path_coverage
-from planner.lattice import SurveyLattice, limit_turns, route_m, segment_hits_zones
+from planner.lattice import (
+    SurveyLattice,
+    limit_turns,
+    route_m,
+    segment_hits_zones,
+    turn_angles_deg,
+)
 from planner.separation import track_times_s
 from planner.sortie import SortieProblem, SortieSettings, solve_sortie
+
+# How far a route around a zone keeps from its corners.
+ROUTE_MARGIN_M = 2.0
+ZONE_MARGIN_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -74,7 +84,9 @@ class PlannerAgent:
         self.own = setup.owner.ravel() == setup.index
         dilated = _dilate(setup.owner == setup.index, setup.lattice.block)
         self.outside_range = ~dilated
-        self.zones = a.zone_union()
+        zones = a.zone_union()
+        # Plan against zones grown by a metre so no leg grazes a zone's edge or corner.
+        self.zones = None if zones is None else zones.buffer(ZONE_MARGIN_M, join_style="mitre")
         self.path: list[np.ndarray] = [np.array([*setup.pad_m, setup.altitude_m])]
         self.sortie_starts: list[int] = []
         self.others: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -127,9 +139,18 @@ class PlannerAgent:
         c = a.constraints
         before = len(self.path)
         tail = np.asarray(self.path[-2:] if len(self.path) > 1 else self.path[-1:])
-        extended = np.concatenate([tail, np.asarray(points, dtype=float)])
+        points = np.asarray(points, dtype=float)
+        extended = np.concatenate([tail, points])
         repaired = limit_turns(extended, c.max_turn_deg, self.zones, a.width_m, a.height_m,
                                self.setup.lattice.spacing_m / 2.0)
+        if np.any(turn_angles_deg(repaired) > c.max_turn_deg + 1e-9):
+            # Altitude changes at a right-angle corner tilt the 3-D turn past the limit:
+            # fly this stretch level, at the current altitude if the ground allows.
+            level = repaired.copy()
+            level[len(tail):, 2] = self.position_m[2]
+            if not self._clears_terrain(level[len(tail) - 1:]):
+                level[len(tail):, 2] = self.setup.altitude_m
+            repaired = level
         for p in repaired[len(tail):]:
             if np.linalg.norm(p - self.path[-1]) > 1e-6:
                 self.path.append(np.asarray(p, dtype=float))
@@ -139,11 +160,29 @@ class PlannerAgent:
         self.values[cells] = 0.0
         return cells
 
+    def _clears_terrain(self, path_m: np.ndarray) -> bool:
+        """Whether a polyline keeps the terrain clearance along every leg (sampled densely)."""
+        a = self.setup.area
+        step = min(a.terrain.resolution_m / 4.0, a.cell_size_m / 4.0)
+        for p, q in zip(path_m[:-1], path_m[1:], strict=True):
+            n = int(np.ceil(np.linalg.norm(q[:2] - p[:2]) / step)) + 2
+            t = np.linspace(0.0, 1.0, n)[:, None]
+            pts = p + (q - p) * t
+            ground = a.terrain.height_at(pts[:, 0], pts[:, 1])
+            if np.any(pts[:, 2] < ground + a.constraints.terrain_clearance_m + 1e-6):
+                return False
+        return True
+
     def _route(self, target_xy: np.ndarray) -> np.ndarray:
         a = self.setup.area
         pts = route_m(self.position_m[:2], target_xy, self.zones, a.width_m, a.height_m,
-                      a.cell_size_m / 2.0)
-        return np.column_stack([pts, np.full(len(pts), self.setup.altitude_m)])
+                      ROUTE_MARGIN_M)
+        # Stay at the current altitude when the ground allows: a level route keeps its
+        # corners' 3-D turns equal to the horizontal ones.
+        route = np.column_stack([pts, np.full(len(pts), self.position_m[2])])
+        if not self._clears_terrain(np.concatenate([self.position_m[None, :], route])):
+            route[:, 2] = self.setup.altitude_m
+        return route
 
     def step(self) -> list[Message]:
         """Plan the next sortie (or the flight home) and return the messages to broadcast."""
@@ -177,7 +216,8 @@ class PlannerAgent:
             heading_in=self._heading(), cell_values=np.where(self.own, self.values, 0.0),
             cell_risk=self.setup.cell_risk, outside_range=self.outside_range,
             zone_raster=self.setup.zone_raster, zone_raster_m=self.setup.zone_raster_m,
-            others=list(self.others.values()), altitude_m=self.setup.altitude_m, snap=snap)
+            others=list(self.others.values()), altitude_m=self.setup.altitude_m, snap=snap,
+            node_value=node_gain)
         seeds = self._seeds(problem, node_gain, snap)
         result = solve_sortie(problem, seeds, self.rng)
         self.evaluations += result.evaluations
@@ -201,7 +241,7 @@ class PlannerAgent:
             if segment_hits_zones(prev[:2], w[:2], self.zones)[0]:
                 a = self.setup.area
                 detour = route_m(prev[:2], w[:2], self.zones, a.width_m, a.height_m,
-                                 a.cell_size_m / 2.0)
+                                 ROUTE_MARGIN_M)
                 out.extend(np.column_stack([detour, np.full(len(detour), w[2])]))
             else:
                 out.append(w)

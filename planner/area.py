@@ -123,7 +123,8 @@ def validate_area(area: Area) -> None:
             raise AreaError(f"area.{name} must be a positive whole number, got {value!r}")
     if area.rows * area.cols > MAX_CELLS:
         raise AreaError(
-            f"area.rows x area.cols = {area.rows * area.cols} cells exceeds the limit of {MAX_CELLS}")
+            f"area.rows x area.cols = {area.rows * area.cols} cells exceeds the limit "
+            f"of {MAX_CELLS}")
     if not (np.isfinite(area.cell_size_m) and area.cell_size_m > 0):
         raise AreaError(f"area.cell_size_m must be a positive number, got {area.cell_size_m!r}")
     c = area.constraints
@@ -188,11 +189,11 @@ def sai_levels(rows: int, cols: int) -> np.ndarray:
 
 
 def initial_cell_values(levels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Initial SAI cell values in 4..10 (Table 2): level 1 -> 4-6, level 2 -> 6-8, level 3 -> 8-10."""
+    """Initial SAI cell values in 4..10 (Table 2): levels 1, 2, 3 -> 4-6, 6-8, 8-10."""
     low = 4 + 2 * (levels.astype(float) - 1)
     return low + rng.integers(0, 3, size=levels.shape)
 
 
 def environmental_risk(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
-    """Environmental risk of each cell, a whole number 1..5 (Table 2); a waypoint takes its cell's."""
+    """Environmental risk of each cell, 1..5 (Table 2); a waypoint takes its cell's."""
     return rng.integers(1, 6, size=(rows, cols)).astype(float)

@@ -99,79 +99,59 @@ def segment_hits_zones(a_m: np.ndarray, b_m: np.ndarray, zones: shapely.Geometry
     if zones is None:
         return np.zeros(len(a), dtype=bool)
     lines = shapely.linestrings(np.stack([a, b], axis=1))
-    same = np.all(np.isclose(a, b), axis=1)
-    lines[same] = shapely.points(a[same])
+    same = np.all(np.abs(a - b) < 1e-9, axis=1)
+    if same.any():
+        lines[same] = shapely.points(a[same])
     return shapely.intersects(zones, lines) & ~shapely.touches(zones, lines)
 
 
 def route_m(a_m: np.ndarray, b_m: np.ndarray, zones: shapely.Geometry | None,
-            width_m: float, height_m: float, step_m: float) -> np.ndarray:
-    """A short zone-free horizontal route from a to b: straight when clear, else via a grid.
+            width_m: float, height_m: float, margin_m: float) -> np.ndarray:
+    """The shortest zone-free horizontal route from a to b, over the zones' grown corners.
 
-    Returns the points after `a` up to and including `b`, shape (k, 2).
+    Returns the points after `a` up to and including `b`, shape (k, 2). The route bends
+    only at corners of the zones grown by `margin_m` (a visibility graph), so it is the
+    shortest one that keeps that margin at the corners.
     """
-    a = np.asarray(a_m, dtype=float)
-    b = np.asarray(b_m, dtype=float)
+    a = np.asarray(a_m, dtype=float)[:2]
+    b = np.asarray(b_m, dtype=float)[:2]
     if not segment_hits_zones(a, b, zones)[0]:
         return b[None, :]
-    # Dijkstra over an 8-connected grid of points clear of the zones, then keep only the
-    # corners that line of sight needs.
-    xs = np.arange(step_m / 2, width_m, step_m)
-    ys = np.arange(step_m / 2, height_m, step_m)
-    xx, yy = np.meshgrid(xs, ys)
-    pts = np.stack([xx.ravel(), yy.ravel()], axis=1)
-    free = ~shapely.intersects(zones, shapely.points(pts)) if zones is not None else np.ones(
-        len(pts), bool)
-    ny, nx = len(ys), len(xs)
-
-    def index_of(p: np.ndarray) -> int:
-        d = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1])
-        d[~free] = np.inf
-        order = np.argsort(d)
-        for k in order[:16]:
-            if not segment_hits_zones(p, pts[k], zones)[0]:
-                return int(k)
-        return int(order[0])
-
-    start, goal = index_of(a), index_of(b)
-    dist = {start: 0.0}
+    grown = shapely.buffer(zones, margin_m, join_style="mitre")
+    polys = list(getattr(grown, "geoms", [grown]))
+    corners = np.concatenate([np.asarray(p.exterior.coords)[:-1] for p in polys])
+    inside = ((corners[:, 0] >= 0) & (corners[:, 0] <= width_m)
+              & (corners[:, 1] >= 0) & (corners[:, 1] <= height_m))
+    nodes = np.concatenate([a[None], b[None], corners[inside]])
+    n = len(nodes)
+    i, j = np.triu_indices(n, k=1)
+    blocked = segment_hits_zones(nodes[i], nodes[j], zones)
+    length = np.hypot(*(nodes[i] - nodes[j]).T)
+    graph: dict[int, list[tuple[int, float]]] = {k: [] for k in range(n)}
+    for u, v, d, bad in zip(i, j, length, blocked, strict=True):
+        if not bad:
+            graph[int(u)].append((int(v), float(d)))
+            graph[int(v)].append((int(u), float(d)))
+    dist = {0: 0.0}
     prev: dict[int, int] = {}
-    heap = [(0.0, start)]
+    heap = [(0.0, 0)]
     while heap:
         d, u = heapq.heappop(heap)
-        if u == goal:
+        if u == 1:
             break
         if d > dist.get(u, np.inf):
             continue
-        j, i = divmod(u, nx)
-        for dj in (-1, 0, 1):
-            for di in (-1, 0, 1):
-                jj, ii = j + dj, i + di
-                if (dj or di) and 0 <= jj < ny and 0 <= ii < nx:
-                    v = jj * nx + ii
-                    if not free[v] or segment_hits_zones(pts[u], pts[v], zones)[0]:
-                        continue
-                    nd = d + step_m * np.hypot(di, dj)
-                    if nd < dist.get(v, np.inf):
-                        dist[v] = nd
-                        prev[v] = u
-                        heapq.heappush(heap, (nd, v))
-    chain = [goal]
-    while chain[-1] != start and chain[-1] in prev:
+        for v, w in graph[u]:
+            if d + w < dist.get(v, np.inf):
+                dist[v] = d + w
+                prev[v] = u
+                heapq.heappush(heap, (d + w, v))
+    if 1 not in dist:
+        return b[None, :]
+    chain = [1]
+    while chain[-1] != 0:
         chain.append(prev[chain[-1]])
-    waypoints = [a] + [pts[k] for k in reversed(chain)] + [b]
-    # Line-of-sight smoothing: from each kept point jump to the farthest visible one.
-    kept = [waypoints[0]]
-    k = 0
-    while k < len(waypoints) - 1:
-        far = k + 1
-        for m in range(len(waypoints) - 1, k, -1):
-            if not segment_hits_zones(waypoints[k], waypoints[m], zones)[0]:
-                far = m
-                break
-        kept.append(waypoints[far])
-        k = far
-    return np.asarray(kept[1:])
+    return nodes[list(reversed(chain))[1:]]
 
 
 def turn_angles_deg(path_m: np.ndarray) -> np.ndarray:
@@ -213,7 +193,7 @@ def limit_turns(path_m: np.ndarray, max_turn_deg: float, zones: shapely.Geometry
         cross = u_in[0] * u_out[1] - u_in[1] * u_out[0]
         sides = [1.0, -1.0] if cross >= 0 else [-1.0, 1.0]
         inserted = False
-        for scale in (1.0, 0.5, 0.25):
+        for scale in (1.0, 0.5, 0.25, 0.1, 0.04):
             for side in sides:
                 turn = heading + side * (limit - 1e-3)
                 w = v.copy()

@@ -115,8 +115,9 @@ class Plan:
                 path = np.asarray(v["path_m"], dtype=float)
                 if path.ndim != 2 or path.shape[1] != 3 or len(path) < 1:
                     raise PlanFormatError(f"vehicles[{k}].path_m must be a list of [x, y, z]")
+                starts = tuple(int(i) for i in v.get("sortie_starts", [0]))
                 vehicles.append(VehiclePlan(str(v["id"]), float(v.get("start_time_s", 0.0)),
-                                            path, tuple(int(i) for i in v.get("sortie_starts", [0]))))
+                                            path, starts))
         except (KeyError, TypeError, IndexError) as exc:
             raise PlanFormatError(f"plan.json is missing or mistypes a field: {exc}") from exc
         return cls(area, vehicles, str(doc.get("planner", "unknown")), doc.get("seed"),

@@ -45,6 +45,7 @@ class SortieProblem:
     others: list[tuple[np.ndarray, np.ndarray]]
     altitude_m: float
     snap: bool = True
+    node_value: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         a = self.area
@@ -136,6 +137,31 @@ class SortieProblem:
         mask[particle[hit], (rr * a.cols + cc)[hit]] = True
         return mask.astype(float) @ self.cell_values
 
+    def surveyed_node_value(self, paths: np.ndarray) -> np.ndarray:
+        """Value of the distinct lattice nodes the legs pass, rasterised on the node grid.
+
+        On the lattice every leg runs from node to node, so the nodes it passes (the
+        Bresenham line between its end nodes, equations 28-30) and their blocks are what
+        it surveys: a few lookups per leg instead of a disc test per sample.
+        """
+        lat = self.lattice
+        ny, nx = lat.shape
+        i = np.rint((paths[..., 0] - lat.offset_m) / lat.spacing_m)
+        j = np.rint((paths[..., 1] - lat.offset_m) / lat.spacing_m)
+        steps = self.settings.leg_lanes
+        t = np.linspace(0.0, 1.0, steps + 1)
+        ii = np.rint(i[:, :-1, None] + (i[:, 1:, None] - i[:, :-1, None]) * t)
+        jj = np.rint(j[:, :-1, None] + (j[:, 1:, None] - j[:, :-1, None]) * t)
+        ii = np.clip(ii, 0, nx - 1).astype(np.intp)
+        jj = np.clip(jj, 0, ny - 1).astype(np.intp)
+        # The first sortie may start off the lattice (at a pad): its first node is real,
+        # the rounded start is not flown over, so skip the first leg's first point.
+        mask = np.zeros((len(paths), ny * nx), dtype=bool)
+        flat = (jj * nx + ii).reshape(len(paths), -1)
+        rows = np.broadcast_to(np.arange(len(paths))[:, None], flat.shape)
+        mask[rows[:, 1:], flat[:, 1:]] = True
+        return mask.astype(float) @ self.node_value
+
     def evaluate(self, positions: np.ndarray) -> dict[str, np.ndarray]:
         """Every fitness term for a swarm of particle positions."""
         a = self.area
@@ -149,8 +175,12 @@ class SortieProblem:
         waypoint_risk = self.cell_risk[wr, wc]
         ec = F.energy_consumption(paths, w.power_w, c.speed_mps, self.d_max_m)
         fre = F.flight_risk(paths, waypoint_risk, w, c.alt_max_m, 5.0)
-        sai = F.surveillance_importance(self.surveyed_value(pts), self.settings.waypoints,
-                                        self.cells_per_leg, self.v_max)
+        if self.snap and self.node_value is not None:
+            gained = self.surveyed_node_value(paths)
+        else:
+            gained = self.surveyed_value(pts)
+        sai = F.surveillance_importance(gained, self.settings.waypoints, self.cells_per_leg,
+                                        self.v_max)
         ac = F.terrain_violations(pts, a.terrain, c.terrain_clearance_m)
         rac = F.raster_hits(pts, self.zone_raster, self.zone_raster_m)
         tac = F.turn_violations(paths, c.max_turn_deg, self.heading_in)

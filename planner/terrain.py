@@ -16,7 +16,7 @@ SHEKEL_GAMMA = np.array([0.1, 0.2, 0.2, 0.4, 0.4, 0.6, 0.3, 0.7, 0.5, 0.5])
 
 def shekel_foxhole(u: np.ndarray, v: np.ndarray, eta: np.ndarray = SHEKEL_ETA,
                    gamma: np.ndarray = SHEKEL_GAMMA) -> np.ndarray:
-    """Evaluate equation (1), F = sum_a 0.1 / (sum_b (x_b - eta_ab)^2 + gamma_a), on the unit domain."""
+    """Equation (1): F = sum_a 0.1 / (sum_b (x_b - eta_ab)^2 + gamma_a) on the 0..10 domain."""
     u = np.asarray(u, dtype=float)[..., None]
     v = np.asarray(v, dtype=float)[..., None]
     squared = (u - eta[:, 0]) ** 2 + (v - eta[:, 1]) ** 2

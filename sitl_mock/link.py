@@ -158,10 +158,10 @@ class VehicleEndpoint:
                 self.silent = True  # the answer to item N still goes out, nothing after it
         return packets
 
-    def tick(self, wall_s: float, sim_s: float) -> list[bytes]:
-        """Advance the vehicle; return the packets to send."""
+    def tick(self, wall_s: float, sim_s: float, *, listened: bool = True) -> list[bytes]:
+        """Advance the vehicle; return the packets to send (none when nobody listens)."""
         out = self.vehicle.on_tick(wall_s, sim_s)
-        return [] if self.silent else self._encode(out)
+        return [] if self.silent or not listened else self._encode(out)
 
     def _encode(self, msgs: list) -> list[bytes]:
         for m in msgs:
@@ -212,8 +212,13 @@ class _Server:
     def tick(self) -> None:
         """Advance every vehicle on this server and send what they produce."""
         wall_s, sim_s = self._clock()
+        listened = self.has_peer()
         for ep in self.endpoints:
-            self.send(ep.tick(wall_s, sim_s))
+            self.send(ep.tick(wall_s, sim_s, listened=listened))
+
+    def has_peer(self) -> bool:
+        """Whether any GCS could hear what the vehicles send now."""
+        raise NotImplementedError
 
     def _feed(self, parser: mavlink2.MAVLink, data: bytes) -> None:
         try:
@@ -294,6 +299,10 @@ class TcpServer(_Server):
             if task is not None:
                 self._tasks.discard(task)
 
+    def has_peer(self) -> bool:
+        """Whether a GCS is connected."""
+        return bool(self._writers)
+
     def _write(self, packet: bytes) -> None:
         for w in list(self._writers):
             if w.is_closing():
@@ -347,6 +356,10 @@ class UdpServer(_Server):
         if parser is None:
             parser = self._parsers[addr] = _make_parser(self._signing_key)
         self._feed(parser, data)
+
+    def has_peer(self) -> bool:
+        """Whether a GCS has been heard from."""
+        return self._peer is not None
 
     def _write(self, packet: bytes) -> None:
         if self._transport is not None and self._peer is not None:

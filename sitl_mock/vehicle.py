@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl_mock.mission_server import (
@@ -53,6 +52,22 @@ def px4_custom_mode(main_mode: int, sub_mode: int) -> int:
 def px4_mode_parts(custom_mode: int) -> tuple[int, int]:
     """Split a PX4 HEARTBEAT.custom_mode into (main mode, sub mode)."""
     return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+def metres_per_degree(lat_deg: float) -> tuple[float, float]:
+    """WGS-84 metres per degree of latitude and of longitude at this latitude.
+
+    A flat-earth map about the start position, used both ways, so a waypoint's latitude and
+    longitude come back exactly when the vehicle reaches it. Distances (and so flight times)
+    differ from true ones by about 0.1 m per km at 1 km and 1 m at 3 km from the start.
+    """
+    a_m, e2 = 6378137.0, 6.69437999014e-3
+    s = math.sin(math.radians(lat_deg))
+    w = math.sqrt(1.0 - e2 * s * s)
+    meridian_m = a_m * (1.0 - e2) / w**3
+    normal_m = a_m / w
+    return (math.radians(1.0) * meridian_m,
+            math.radians(1.0) * normal_m * math.cos(math.radians(lat_deg)))
 
 
 @dataclass(frozen=True)
@@ -110,6 +125,7 @@ class Vehicle:
                                     boot_delay_s=config.boot_delay_s,
                                     upload_denied=self._upload_denied)
         self._lat0, self._lon0, self._alt0 = config.start
+        self._m_per_deg_lat, self._m_per_deg_lon = metres_per_degree(self._lat0)
         self._pos = [0.0, 0.0, 0.0]  # east, north, up from the start position, metres
         self._vel = (0.0, 0.0, 0.0)
         self._armed = False
@@ -509,14 +525,14 @@ class Vehicle:
         up = self._target_up(item)
         if item.frame not in GLOBAL_FRAMES or (item.x == 0 and item.y == 0):
             return (self._pos[0], self._pos[1], up)  # ArduPilot flies 0,0 as "here"
-        e, n, _ = pymap3d.geodetic2enu(item.x / 1e7, item.y / 1e7, self._alt0,
-                                       self._lat0, self._lon0, self._alt0)
-        return (float(e), float(n), up)
+        e = (item.y / 1e7 - self._lon0) * self._m_per_deg_lon
+        n = (item.x / 1e7 - self._lat0) * self._m_per_deg_lat
+        return (e, n, up)
 
     def _geodetic(self) -> tuple[float, float, float]:
-        lat, lon, _ = pymap3d.enu2geodetic(self._pos[0], self._pos[1], 0.0,
-                                           self._lat0, self._lon0, self._alt0)
-        return float(lat), float(lon), self._alt0 + self._pos[2]
+        lat = self._lat0 + self._pos[1] / self._m_per_deg_lat
+        lon = self._lon0 + self._pos[0] / self._m_per_deg_lon
+        return lat, lon, self._alt0 + self._pos[2]
 
     def _custom_mode(self) -> int:
         if self.flavour is Flavour.ARDUPILOT:

@@ -70,20 +70,8 @@ def plan_pso(area: Area, vehicles: int, *, settings: PlannerSettings | None = No
     if vehicles < 1:
         raise AreaError(f"vehicles must be at least 1, got {vehicles}")
     settings = settings or PlannerSettings()
-    rng = np.random.default_rng(seed)
+    setups = agent_setups(area, vehicles, settings, seed)
     required = area.required_cells()
-    values = initial_cell_values(sai_levels(area.rows, area.cols), rng) * required
-    risk = environmental_risk(area.rows, area.cols, rng)
-    owner = partition_cells(area, vehicles, required)
-    lattice = survey_lattice(area)
-    raster_m = min(area.cell_size_m / 10.0, 5.0)
-    raster = zone_raster(area, raster_m)
-    pads = takeoff_pads_m(area, vehicles)
-    alts = cruise_altitudes_m(area, vehicles)
-    seeds = np.random.SeedSequence(seed).spawn(vehicles)
-    setups = [AgentSetup(f"uav{k + 1}", k, area, lattice, owner, values, risk, raster, raster_m,
-                         pads[k], alts[k], 0.0, int(seeds[k].generate_state(1)[0]),
-                         settings.sortie) for k in range(vehicles)]
     total = max(int(required.sum()), 1)
     runner = _ProcessAgents(setups) if settings.processes else _InlineAgents(setups)
     try:
@@ -114,6 +102,25 @@ def plan_pso(area: Area, vehicles: int, *, settings: PlannerSettings | None = No
     if progress:
         progress(plan.metrics["coverage"], "done")
     return plan
+
+
+def agent_setups(area: Area, vehicles: int, settings: PlannerSettings,
+                 seed: int) -> list[AgentSetup]:
+    """The shared initial map and each vehicle's share, pad, altitude and random stream."""
+    rng = np.random.default_rng(seed)
+    required = area.required_cells()
+    values = initial_cell_values(sai_levels(area.rows, area.cols), rng) * required
+    risk = environmental_risk(area.rows, area.cols, rng)
+    owner = partition_cells(area, vehicles, required)
+    lattice = survey_lattice(area)
+    raster_m = min(area.cell_size_m / 10.0, 5.0)
+    raster = zone_raster(area, raster_m)
+    pads = takeoff_pads_m(area, vehicles)
+    alts = cruise_altitudes_m(area, vehicles)
+    seeds = np.random.SeedSequence(seed).spawn(vehicles)
+    return [AgentSetup(f"uav{k + 1}", k, area, lattice, owner, values, risk, raster, raster_m,
+                       pads[k], alts[k], 0.0, int(seeds[k].generate_state(1)[0]),
+                       settings.sortie) for k in range(vehicles)]
 
 
 def plan_metrics(plan: Plan) -> dict[str, object]:

@@ -150,8 +150,13 @@ class SortieProblem:
         j = np.rint((paths[..., 1] - lat.offset_m) / lat.spacing_m)
         steps = self.settings.leg_lanes
         t = np.linspace(0.0, 1.0, steps + 1)
-        ii = np.rint(i[:, :-1, None] + (i[:, 1:, None] - i[:, :-1, None]) * t)
-        jj = np.rint(j[:, :-1, None] + (j[:, 1:, None] - j[:, :-1, None]) * t)
+        fi = i[:, :-1, None] + (i[:, 1:, None] - i[:, :-1, None]) * t
+        fj = j[:, :-1, None] + (j[:, 1:, None] - j[:, :-1, None]) * t
+        ii = np.rint(fi)
+        jj = np.rint(fj)
+        # A node's whole block is surveyed only when the leg passes over the node itself;
+        # the raster's other cells on an oblique leg are near misses and must not count.
+        on_line = (np.abs(fi - ii) < 1e-9) & (np.abs(fj - jj) < 1e-9)
         ii = np.clip(ii, 0, nx - 1).astype(np.intp)
         jj = np.clip(jj, 0, ny - 1).astype(np.intp)
         # The first sortie may start off the lattice (at a pad): its first node is real,
@@ -159,7 +164,9 @@ class SortieProblem:
         mask = np.zeros((len(paths), ny * nx), dtype=bool)
         flat = (jj * nx + ii).reshape(len(paths), -1)
         rows = np.broadcast_to(np.arange(len(paths))[:, None], flat.shape)
-        mask[rows[:, 1:], flat[:, 1:]] = True
+        counted = on_line.reshape(len(paths), -1)
+        counted[:, 0] = False
+        mask[rows[counted], flat[counted]] = True
         return mask.astype(float) @ self.node_value
 
     def evaluate(self, positions: np.ndarray) -> dict[str, np.ndarray]:

@@ -150,13 +150,13 @@ class VehicleEndpoint:
             return []
         kind = msg.get_type()
         self.received[kind] = self.received.get(kind, 0) + 1
-        packets = self._encode(self.vehicle.on_message(msg, wall_s, sim_s))
         if kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
-            self.items_received += 1
             limit = self._silent_after_items
             if limit is not None and self.items_received >= limit:
-                self.silent = True  # the answer to item N still goes out, nothing after it
-        return packets
+                self.silent = True  # N items were answered; item N + 1 never is
+                return []
+            self.items_received += 1
+        return self._encode(self.vehicle.on_message(msg, wall_s, sim_s))
 
     def tick(self, wall_s: float, sim_s: float, *, listened: bool = True) -> list[bytes]:
         """Advance the vehicle; return the packets to send (none when nobody listens)."""

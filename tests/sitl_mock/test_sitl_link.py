@@ -181,7 +181,9 @@ def test_vehicle_goes_silent_after_n_items(gcs_for) -> None:
         assert g.recv_match("MISSION_REQUEST", timeout_s=1.0) is None
         late = g.collect(1.3)
         assert late == []  # not even heartbeats
-        assert ft.call(lambda: ft.fleet.endpoint(1).silent)
+        endpoint = ft.call(lambda: ft.fleet.endpoint(1))
+        assert endpoint.silent and endpoint.items_received == 2
+        assert len(ft.state(1).mission) == 2  # home and item 1 (item 0 fell on the home slot)
 
 
 def test_go_silent_stops_everything_and_resume_restores(gcs_for) -> None:

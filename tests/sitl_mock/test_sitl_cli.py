@@ -60,6 +60,7 @@ def test_parser_reads_every_option() -> None:
 
 
 def _read_lines(proc: subprocess.Popen, n: int, timeout_s: float) -> list[str]:
+    """Up to n lines of the process's output, waiting at most timeout_s."""
     lines: list[str] = []
 
     def reader() -> None:

@@ -58,6 +58,7 @@ def _consecutive_free_ports(n: int) -> int:
 
 
 def _offset(north_m: float, east_m: float) -> tuple[float, float]:
+    """Latitude and longitude this far from the default home."""
     lat, lon, _ = pymap3d.enu2geodetic(east_m, north_m, 0.0, LAT, LON, ALT)
     return float(lat), float(lon)
 

@@ -20,6 +20,7 @@ KEY = bytes(range(32))
 
 # --- the fault pipe on its own ---------------------------------------------------------------
 def _through(faults: Faults, packets: list[str], settle_s: float = 0.0) -> list[str]:
+    """What comes out of a fault pipe, `settle_s` after pushing `packets`."""
     async def run() -> list[str]:
         got: list[str] = []
         pipe = FaultyPipe(faults, random.Random(faults.seed), got.append)
@@ -79,6 +80,7 @@ def gcs_for() -> Iterator:
 
 
 def _mission(n: int) -> list:
+    """A home slot and n - 1 waypoints."""
     return [item_int(0, 16, LAT, LON, 0)] + [
         item_int(i, 16, LAT + i * 1e-4, LON, 10.0 + i) for i in range(1, n)]
 

@@ -32,12 +32,14 @@ def wire(msg: Any, src: tuple[int, int] = GCS) -> Any:
 
 
 def count(n: int, mtype: int = MISSION) -> Any:
+    """MISSION_COUNT from the GCS."""
     return wire(mavlink2.MAVLink_mission_count_message(1, 1, n, mtype))
 
 
 def item(seq: int, command: int = 16, *, frame: int = 6, lat: float = LAT, lon: float = LON,
          alt: float = 20.0, params: tuple[float, float, float, float] = (0, 0, 0, 0),
          mtype: int = MISSION, current: int = 0) -> Any:
+    """MISSION_ITEM_INT from the GCS."""
     return wire(mavlink2.MAVLink_mission_item_int_message(
         1, 1, seq, frame, command, current, 1, *params, round(lat * 1e7), round(lon * 1e7), alt,
         mtype))
@@ -55,6 +57,7 @@ def kinds(msgs: list[Any]) -> list[tuple[str, int]]:
 
 def upload(server: MissionServer, items: list[Any], now_s: float = 0.0,
            mtype: int = MISSION) -> list[Any]:
+    """Send a count and every item at once; return all the replies."""
     replies = server.on_message(count(len(items), mtype), now_s)
     for it in items:
         replies += server.on_message(it, now_s)
@@ -62,6 +65,7 @@ def upload(server: MissionServer, items: list[Any], now_s: float = 0.0,
 
 
 def download(server: MissionServer, mtype: int = MISSION) -> list[Any]:
+    """Download a list as a GCS would, ending with its ACK."""
     (c,) = server.on_message(wire(mavlink2.MAVLink_mission_request_list_message(1, 1, mtype)), 0)
     assert c.get_type() == "MISSION_COUNT" and c.target_system == GCS[0]
     got = []

@@ -19,6 +19,7 @@ START = (-35.363262, 149.165237, 584.0)
 
 
 def wire(msg: Any) -> Any:
+    """The message as the vehicle would decode it from a GCS's bytes."""
     (decoded,) = _dec.parse_buffer(msg.pack(_enc))
     return decoded
 
@@ -33,11 +34,13 @@ class Sim:
         self.out: list[Any] = []
 
     def send(self, msg: Any) -> list[Any]:
+        """Deliver one GCS message now; return the replies."""
         replies = self.v.on_message(wire(msg), self.sim_s / self.scale, self.sim_s)
         self.out += replies
         return replies
 
     def command(self, command: int, *params: float) -> int:
+        """COMMAND_LONG; return the COMMAND_ACK result."""
         p = list(params) + [0.0] * (7 - len(params))
         replies = self.send(mavlink2.MAVLink_command_long_message(1, 1, command, 0, *p))
         (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
@@ -45,9 +48,11 @@ class Sim:
         return ack.result
 
     def mode(self, custom_mode: int) -> int:
+        """DO_SET_MODE with an ArduPilot mode number."""
         return self.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, custom_mode)
 
     def run_to(self, sim_s: float, step_s: float = 0.05) -> list[Any]:
+        """Tick the vehicle up to `sim_s`; return what it sent."""
         got: list[Any] = []
         while self.sim_s < sim_s - 1e-9:
             self.sim_s = min(self.sim_s + step_s, sim_s)
@@ -66,10 +71,12 @@ class Sim:
 
 
 def of(msgs: list[Any], kind: str) -> list[Any]:
+    """The messages of one type."""
     return [m for m in msgs if m.get_type() == kind]
 
 
 def offset(north_m: float, east_m: float) -> tuple[float, float]:
+    """Latitude and longitude this far from the start."""
     lat, lon, _ = pymap3d.enu2geodetic(east_m, north_m, 0.0, *START)
     return float(lat), float(lon)
 
@@ -234,3 +241,45 @@ def test_disarm_in_flight_refused_unless_forced_and_rtl_lands_at_home() -> None:
     assert not st.armed and st.alt_rel_m == 0.0
     assert (st.lat_deg, st.lon_deg) == pytest.approx(START[:2], abs=1e-7)
     assert st.mission_state == mavlink2.MISSION_STATE_PAUSED
+
+
+def test_mission_set_current_answers_mission_current() -> None:
+    s = Sim()
+    s.upload([(22, 3, 0, 0, 10, (0, 0, 0, 0)), (16, 6, *offset(10, 0), 10, (0, 0, 0, 0)),
+              (21, 6, 0, 0, 0, (0, 0, 0, 0))])
+    (mc,) = s.send(mavlink2.MAVLink_mission_set_current_message(1, 1, 2))
+    assert (mc.get_type(), mc.seq, mc.total, mc.mission_state) == ("MISSION_CURRENT", 2, 3, 2)
+    (mc,) = s.send(mavlink2.MAVLink_mission_set_current_message(1, 1, 9))
+    assert mc.seq == 2  # out of range: unchanged
+    assert s.v.state().mission_seq == 2
+
+
+def test_px4_counts_every_item_as_mission_total() -> None:
+    s = Sim(flavour=Flavour.PX4)
+    s.send(mavlink2.MAVLink_mission_count_message(1, 1, 2, 0))
+    for seq in range(2):
+        replies = s.send(mavlink2.MAVLink_mission_item_int_message(
+            1, 1, seq, 6, 16, 0, 1, 0, 0, 0, 0, 0, 0, 10.0))
+    assert replies[-1].type == 0
+    mc = of(s.run_to(1.0), "MISSION_CURRENT")[-1]
+    assert (mc.seq, mc.total) == (0, 2)
+
+
+def test_requested_messages_autopilot_version_and_home() -> None:
+    s = Sim()
+    replies = s.send(mavlink2.MAVLink_command_long_message(
+        1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+        0, 0, 0, 0, 0, 0))
+    assert [(r.get_type(), getattr(r, "result", None)) for r in replies] == [
+        ("COMMAND_ACK", mavlink2.MAV_RESULT_FAILED)]  # no home before arming
+    s.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    home = of(s.out, "HOME_POSITION")[-1]
+    assert (home.latitude, home.longitude, home.altitude) == (
+        round(START[0] * 1e7), round(START[1] * 1e7), round(START[2] * 1000))
+    replies = s.send(mavlink2.MAVLink_command_long_message(
+        1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+        0, 0, 0, 0, 0, 0))
+    ack, version = replies
+    assert ack.result == 0
+    assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2

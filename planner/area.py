@@ -119,7 +119,7 @@ def validate_area(area: Area) -> None:
     """Refuse an area that cannot be planned; each message names the offending field."""
     for name in ("rows", "cols"):
         value = getattr(area, name)
-        if not isinstance(value, (int, np.integer)) or value < 1:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise AreaError(f"area.{name} must be a positive whole number, got {value!r}")
     if area.rows * area.cols > MAX_CELLS:
         raise AreaError(

@@ -44,8 +44,9 @@ class SurveyLattice:
                     len(self.node_x_m) - 1)
         j = np.clip(np.rint((xy[..., 1] - self.offset_m) / self.spacing_m), 0,
                     len(self.node_y_m) - 1)
-        return np.stack([self.offset_m + i * self.spacing_m,
-                         self.offset_m + j * self.spacing_m], axis=-1)
+        # Index the node arrays: the last node may be pulled inside the area.
+        return np.stack([self.node_x_m[i.astype(np.intp)], self.node_y_m[j.astype(np.intp)]],
+                        axis=-1)
 
 
 def survey_lattice(area: Area) -> SurveyLattice:

@@ -100,6 +100,11 @@ class Plan:
             o = doc["origin"]
             origin = Origin(float(o["lat"]), float(o["lon"]), float(o["alt_amsl_m"]))
             ad = doc["area"]
+            for key in ("rows", "cols"):
+                if isinstance(ad[key], bool) or not isinstance(ad[key], int):
+                    raise PlanFormatError(f"area.{key} must be a whole number, got {ad[key]!r}")
+            if not isinstance(doc.get("metrics", {}), dict):
+                raise PlanFormatError("metrics must be an object")
             terrain = Terrain(float(doc["terrain"]["resolution_m"]),
                               np.asarray(doc["terrain"]["elevation_m"], dtype=float))
             zones = tuple(Zone(str(z["name"]), tuple((float(p[0]), float(p[1]))
@@ -118,7 +123,9 @@ class Plan:
                 starts = tuple(int(i) for i in v.get("sortie_starts", [0]))
                 vehicles.append(VehiclePlan(str(v["id"]), float(v.get("start_time_s", 0.0)),
                                             path, starts))
-        except (KeyError, TypeError, IndexError) as exc:
+        except PlanFormatError:
+            raise
+        except (KeyError, TypeError, IndexError, ValueError) as exc:
             raise PlanFormatError(f"plan.json is missing or mistypes a field: {exc}") from exc
         return cls(area, vehicles, str(doc.get("planner", "unknown")), doc.get("seed"),
                    dict(doc.get("metrics", {})))

@@ -267,3 +267,10 @@ def test_negative_distances_are_refused(field):
 def test_validate_area_passes_a_good_area():
     area = _area(zones=(Zone.rectangle("z", 10, 10, 30, 20),))
     validate_area(area)  # no exception
+
+
+def test_bool_column_count_is_refused_by_name():
+    # True is an int subclass, so validate_area's type check lets it through and
+    # restricted_cells() then fails inside np.zeros with a TypeError.
+    with pytest.raises(AreaError, match=r"area\.cols"):
+        Area(4, True, 10.0, Terrain.flat(40, 40), base_station_m=(0.0, 0.0))

@@ -249,3 +249,10 @@ def test_limit_turns_splits_a_150_degree_turn(y0, length, zone):
 def test_limit_turns_leaves_legal_paths_alone():
     path = _turning_path(50.0, 40.0, 60.0)
     np.testing.assert_array_equal(limit_turns(path, 90.0, None, 100.0, 100.0, 20.0), path)
+
+
+def test_snap_lands_on_a_clamped_last_node():
+    # 5 x 5 cells of 50 m, block 2: node_x_m = [50, 150, 225] (250 clamped to 250 - 25).
+    lat = survey_lattice(_area(5, 5, 50.0, 40.0))
+    snapped = lat.snap_m(np.array([[240.0, 240.0], [230.0, 10.0]]))
+    np.testing.assert_array_equal(snapped, [[225.0, 225.0], [225.0, 50.0]])

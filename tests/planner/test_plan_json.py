@@ -181,3 +181,15 @@ def test_optional_fields_default():
     assert plan.area.zones == ()
     assert plan.vehicles[0].start_time_s == 0.0
     assert plan.vehicles[0].sortie_starts == (0,)
+
+
+@pytest.mark.parametrize("change", [
+    lambda d: d["origin"].__setitem__("lat", "north"),
+    lambda d: d["vehicles"][0].__setitem__("path_m", [[0.0, 0.0, 1.0], [1.0, 1.0]]),
+    lambda d: d["vehicles"][0].__setitem__("path_m", [[0.0, 0.0, "x"]]),
+    lambda d: d.__setitem__("metrics", [1, 2]),
+    lambda d: d["area"].__setitem__("rows", 4.5),
+], ids=["lat-string", "ragged-path", "path-string", "metrics-list", "fractional-rows"])
+def test_mistyped_values_raise_plan_format_error(change):
+    with pytest.raises(PlanFormatError):
+        Plan.from_json(_mutated(change))

@@ -18,6 +18,10 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser("plan", help="plan full-coverage missions and verify them")
     plan_cmd.add_arguments(plan)
     sub.add_parser("sitl", help="run mock autopilots (see gcs sitl --help)", add_help=False)
+    from gcs import serve_cmd
+
+    serve = sub.add_parser("serve", help="run the REST service")
+    serve_cmd.add_arguments(serve)
     return parser
 
 
@@ -35,6 +39,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from gcs import plan_cmd
 
             return plan_cmd.run(args, sys.stdout, sys.stderr)
+        if args.command == "serve":
+            from gcs import serve_cmd
+
+            return serve_cmd.run(args, sys.stdout, sys.stderr)
     except AreaError as exc:
         print(f"gcs {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -443,7 +443,6 @@ class Vehicle:
         if self._mode is Mode.AUTO and self._started and not self._complete:
             self._report_reached()
             self._complete = True
-            self._index = max(self._index, 0)
             self._pending.append(self._mission_current())
         self._armed = False
         self._to_ground()

@@ -283,3 +283,22 @@ def test_requested_messages_autopilot_version_and_home() -> None:
     assert ack.result == 0
     assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+
+
+def test_waypoint_hold_time_and_rtl_item_end_on_the_ground_at_home() -> None:
+    s = Sim()
+    s.upload([(22, 3, 0, 0, 10, (0, 0, 0, 0)),
+              (16, 6, *offset(30, 0), 10, (3, 0, 0, 0)),  # hold 3 s
+              (20, 2, 0, 0, 0, (0, 0, 0, 0))])
+    s.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    s.command(mavlink2.MAV_CMD_MISSION_START)
+    reached_at: dict[int, float] = {}
+    while s.sim_s < 60 and 3 not in reached_at:
+        for m in of(s.run_to(s.sim_s + 0.05), "MISSION_ITEM_REACHED"):
+            reached_at[m.seq] = s.sim_s
+    assert reached_at[2] == pytest.approx(10 / 3 + 28 / 10, abs=0.06)
+    # 2 m to the point, 3 s hold, climb to the 15 m RTL altitude, 30 m home, 15 m down.
+    assert reached_at[3] == pytest.approx(10 / 3 + 3.0 + 3.0 + 5 / 3 + 3.0 + 15.0, abs=0.06)
+    st = s.v.state()
+    assert not st.armed and st.mission_state == mavlink2.MISSION_STATE_COMPLETE
+    assert (st.lat_deg, st.lon_deg, st.alt_rel_m) == pytest.approx((*START[:2], 0.0), abs=1e-7)

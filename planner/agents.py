@@ -226,8 +226,11 @@ class PlannerAgent:
         if len(waypoints) == 0:
             # The swarm found nothing worth flying (e.g. every target behind a zone):
             # fly straight to the nearest remaining target instead.
-            remaining_xy, _ = self._targets(self._node_gain(self.own & (self.values > 0)),
-                                            self.own & (self.values > 0), snap)
+            left = self.own & (self.values > 0)
+            gain = self._node_gain(left)
+            remaining_xy, _ = self._targets(gain, left, bool(np.any(gain > 0)))
+            if not len(remaining_xy):
+                return self._broadcast(cells_transit)
             d = np.linalg.norm(remaining_xy - self.position_m[:2], axis=1)
             waypoints = self._route(remaining_xy[int(np.argmin(d))])
         cells = self._append(self._zone_safe(waypoints))
@@ -352,6 +355,8 @@ def greedy_walk(agent: PlannerAgent, problem: SortieProblem, node_gain: np.ndarr
             _, _, _, k, nxt, d = options[0]
         else:
             cand = np.flatnonzero(alive & (level == top))
+            if not len(cand):
+                break
             dist = np.linalg.norm(targets_xy[cand] - pos, axis=1)
             k = int(cand[int(np.argmin(dist))])
             nxt = targets_xy[k]

@@ -13,7 +13,7 @@ import time
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 
-from mavlink_bridge.link import Link, LinkError, LinkTimeout, run_transfer
+from mavlink_bridge.link import Link, LinkError, LinkTimeout, Subscription, run_transfer
 from mavlink_bridge.messages import (
     Address,
     BatteryStatus,
@@ -327,37 +327,48 @@ class VehicleClient:
 
     # --- telemetry streams ---
 
-    async def _stream(self, kinds: type | tuple[type, ...]) -> AsyncIterator[Message]:
-        sub = self.link.subscribe(lambda m: isinstance(m, kinds) and self._mine(m))
+    def _subscribe(self, kinds: type | tuple[type, ...]) -> Subscription:
+        return self.link.subscribe(lambda m: isinstance(m, kinds) and self._mine(m))
+
+    async def heartbeats(self) -> AsyncIterator[Heartbeat]:
+        """Every HEARTBEAT of the vehicle from now on."""
+        sub = self._subscribe(Heartbeat)
         try:
             async for msg in sub:
+                assert isinstance(msg, Heartbeat)
                 yield msg
         finally:
             sub.close()
 
-    async def heartbeats(self) -> AsyncIterator[Heartbeat]:
-        """Every HEARTBEAT of the vehicle from now on."""
-        async for msg in self._stream(Heartbeat):
-            assert isinstance(msg, Heartbeat)
-            yield msg
-
     async def positions(self) -> AsyncIterator[GlobalPositionInt]:
         """Every GLOBAL_POSITION_INT of the vehicle from now on."""
-        async for msg in self._stream(GlobalPositionInt):
-            assert isinstance(msg, GlobalPositionInt)
-            yield msg
+        sub = self._subscribe(GlobalPositionInt)
+        try:
+            async for msg in sub:
+                assert isinstance(msg, GlobalPositionInt)
+                yield msg
+        finally:
+            sub.close()
 
     async def mission_progress(self) -> AsyncIterator[MissionCurrent | MissionItemReached]:
         """MISSION_CURRENT and MISSION_ITEM_REACHED of the vehicle from now on."""
-        async for msg in self._stream((MissionCurrent, MissionItemReached)):
-            assert isinstance(msg, MissionCurrent | MissionItemReached)
-            yield msg
+        sub = self._subscribe((MissionCurrent, MissionItemReached))
+        try:
+            async for msg in sub:
+                assert isinstance(msg, MissionCurrent | MissionItemReached)
+                yield msg
+        finally:
+            sub.close()
 
     async def battery(self) -> AsyncIterator[SysStatus | BatteryStatus]:
         """SYS_STATUS and BATTERY_STATUS of the vehicle from now on."""
-        async for msg in self._stream((SysStatus, BatteryStatus)):
-            assert isinstance(msg, SysStatus | BatteryStatus)
-            yield msg
+        sub = self._subscribe((SysStatus, BatteryStatus))
+        try:
+            async for msg in sub:
+                assert isinstance(msg, SysStatus | BatteryStatus)
+                yield msg
+        finally:
+            sub.close()
 
     async def wait_for(self, predicate: Callable[[VehicleStateSnapshot], bool],
                        timeout_s: float) -> VehicleStateSnapshot:

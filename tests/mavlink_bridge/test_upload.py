@@ -440,3 +440,89 @@ def test_silent_unknown_and_refused_vehicles_fail_clearly_without_hanging() -> N
                                         "(is the vehicle listening?)")
             assert reports[3].error == "no vehicle 'uav9' in the plan"
     run(scenario())
+
+
+# --- the `gcs upload` command (wiring only; the logic is above) ---
+
+def test_connect_arguments_map_onto_plan_vehicles() -> None:
+    from gcs.upload_cmd import UsageError, parse_targets
+
+    ids = ["uav1", "uav2", "uav3", "uav4"]
+    got = parse_targets(["tcp:127.0.0.1:5760", "uav4=udpin:0.0.0.0:14550",
+                         "tcp://127.0.0.1:5760", "tcp:127.0.0.1:5761#7"], None, ids, None)
+    assert [(t.vehicle_id, t.url, t.sysid) for t in got] == [
+        ("uav1", "tcp:127.0.0.1:5760", 1), ("uav2", "tcp:127.0.0.1:5760", 2),
+        ("uav3", "tcp:127.0.0.1:5761", 7), ("uav4", "udpin:0.0.0.0:14550", 1)]
+    got = parse_targets(["tcp:127.0.0.1:5760", "tcp:127.0.0.1:5760"], [3, 4], ids, None)
+    assert [t.sysid for t in got] == [3, 4]
+    for connects, message in ((["uav7=tcp:127.0.0.1:1"], "no vehicle 'uav7' in the plan"),
+                              (["tcp:127.0.0.1"], "missing :PORT"),
+                              (["tcp:127.0.0.1:1#x"], "sysid 'x' is not a number"),
+                              (["tcp:127.0.0.1:1#1", "tcp:127.0.0.1:1#1"],
+                               "two vehicles on tcp:127.0.0.1:1 with sysid 1"),
+                              (["tcp:h:1"] * 5, "5 unnamed --connect but only 4 vehicles")):
+        with pytest.raises(UsageError, match=message):
+            parse_targets(connects, None, ids, None)
+
+
+def _cli(argv: list[str]) -> tuple[int, str, str]:
+    import argparse
+    import io
+
+    from gcs import upload_cmd
+
+    parser = argparse.ArgumentParser(prog="gcs upload")
+    upload_cmd.add_arguments(parser)
+    out, err = io.StringIO(), io.StringIO()
+    status = upload_cmd.run(parser.parse_args(argv), out, err)
+    return status, out.getvalue(), err.getvalue()
+
+
+def test_cli_bad_plan_and_bad_url_are_one_line_and_exit_2(tmp_path: Any) -> None:
+    import json
+
+    status, out, err = _cli(["--plan", str(tmp_path / "none.json"), "--connect", "tcp:h:1"])
+    assert status == 2 and out == ""
+    assert err == (f"gcs upload: error: cannot read {tmp_path / 'none.json'}: "
+                   "No such file or directory\n")
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan_doc(1, 3)))
+    status, _, err = _cli(["--plan", str(path), "--connect", "bogus:1"])
+    assert status == 2 and err.count("\n") == 1 and "unknown scheme 'bogus'" in err
+    status, _, err = _cli(["--plan", str(path), "--connect", "tcp:h:1", "--signing-key", "abc"])
+    assert (status, err) == (2, "gcs upload: error: --signing-key must be hex digits\n")
+
+
+@pytest.mark.socket
+def test_cli_uploads_to_the_mock_and_prints_the_table(tmp_path: Any) -> None:
+    import json
+    import threading
+
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan_doc(2, 4)))
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    fleet = Fleet(2, 0, shared_port=True)
+    try:
+        asyncio.run_coroutine_threadsafe(fleet.start(), loop).result(5.0)
+        url = fleet.urls[0]
+        status, out, err = _cli(["--plan", str(path), "--connect", url, "--connect",
+                                 f"{url}#2", "--timeout-s", "0.5"])
+        assert status == 0, (out, err)
+        lines = out.splitlines()
+        assert lines[0].split() == ["vehicle", "url", "sysid", "items", "retries", "time",
+                                    "result"]
+        assert lines[2].split()[:4] == ["uav1", url, "1", "8/8/1"]
+        assert lines[3].split()[:4] == ["uav2", url, "2", "8/8/1"]
+        assert lines[2].endswith("OK") and lines[3].endswith("OK")
+        assert lines[-1] == "2 of 2 vehicles verified (items = mission/fence/rally)"
+        status, out, _ = _cli(["--plan", str(path), "--connect", f"{url}#5",
+                               "--discover-timeout-s", "1.2"])
+        assert status == 1
+        assert f"FAILED: {url}: no HEARTBEAT from sysid 5 within 1.2 s" in out
+    finally:
+        asyncio.run_coroutine_threadsafe(fleet.stop(), loop).result(5.0)
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(5.0)
+        loop.close()

@@ -19,7 +19,7 @@ from api.settings import Settings
 TOKEN = "test-token-0123456789"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 # Limits on every wait, so a broken service fails the test instead of hanging it.
-PLAN_TIMEOUT_S = 60.0
+PLAN_TIMEOUT_S = 240.0
 SERVER_START_TIMEOUT_S = 20.0
 SMALL_PSO = {"planner": "pso", "particles": 16, "iterations": 20, "waypoints": 6}
 

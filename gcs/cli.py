@@ -21,6 +21,10 @@ def build_parser() -> argparse.ArgumentParser:
     from gcs import serve_cmd
 
     serve = sub.add_parser("serve", help="run the REST service")
+    from gcs import upload_cmd
+
+    upload = sub.add_parser("upload", help="upload a plan's missions and verify them")
+    upload_cmd.add_arguments(upload)
     serve_cmd.add_arguments(serve)
     return parser
 
@@ -39,6 +43,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from gcs import plan_cmd
 
             return plan_cmd.run(args, sys.stdout, sys.stderr)
+        if args.command == "upload":
+            from gcs import upload_cmd
+
+            return upload_cmd.run(args, sys.stdout, sys.stderr)
         if args.command == "serve":
             from gcs import serve_cmd
 

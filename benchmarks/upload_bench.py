@@ -84,7 +84,9 @@ async def run_mavsdk(fleet: Fleet, plan: Plan, timeout_s: float) -> tuple[float,
                 raw.upload_mission(items)
                 got = raw.download_mission()
             except Exception as exc:  # MissionRawError carries MAVSDK's result
-                return f"{type(exc).__name__}: {exc}"
+                # Its str() lists every item; the result code is what matters here.
+                result = getattr(exc, "result", None)
+                return f"failed: {getattr(result, 'name', type(exc).__name__)}"
             return "ok" if len(got) == len(items) else f"downloaded {len(got)} items"
 
         started = time.monotonic()
@@ -131,7 +133,7 @@ async def run_case(vehicles: int, items: int, loss: float, seed: int,
     for e in errors:
         print(f"  error: {e}")
     print(f"MAVSDK MissionRaw (mission upload + download): {mavsdk_s:.2f} s ({mavsdk_result})")
-    if mavsdk_s == mavsdk_s and mavsdk_s > 0:
+    if mavsdk_result == "ok" and mavsdk_s > 0:
         print(f"ratio bridge / MAVSDK: {ours_s / mavsdk_s:.2f} "
               f"(transfers only: {transfers_s / mavsdk_s:.2f})")
     print(f"packets lost by the mock's fault injection: {lost}")

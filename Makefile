@@ -16,6 +16,7 @@ demo: $(STAMP)
 	$(BIN)/gcs plan --scenario paper-20x20 --seed 1 --out out/paper-20x20
 
 test: $(STAMP)
+	scripts/ensure-chromium
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

@@ -1,11 +1,12 @@
-"""The FastAPI application: lifespan (database, plan workers), routers, auth and error shapes."""
+"""The FastAPI application: lifespan (database, plan workers, telemetry hub), routers, auth and
+error shapes."""
 
 from __future__ import annotations
 
 import logging
 import secrets
 import sys
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import TextIO
 
@@ -16,18 +17,20 @@ from fastapi.responses import JSONResponse
 from api.db import fail_interrupted_plans, open_database
 from api.deps import require_token
 from api.jobs import JobRunner
-from api.routes import areas, health, plans, vehicles
+from api.routes import areas, health, plans, telemetry, vehicles
 from api.settings import Settings
+from api.telemetry import TelemetryHub
 from planner.area import AreaError
 
 log = logging.getLogger(__name__)
 
 
-def create_app(settings: Settings, *, announce: TextIO | None = None) -> FastAPI:
+def create_app(settings: Settings, *, announce: TextIO | None = None,
+               hub_factory: Callable[[], TelemetryHub] = TelemetryHub) -> FastAPI:
     """The service for these settings; nothing is opened until the app starts.
 
     With no token configured one is generated and printed once, on start, to `announce`
-    (standard output by default).
+    (standard output by default). `hub_factory` builds the telemetry hub on start.
     """
     generated = settings.token is None
     token = settings.token or secrets.token_urlsafe(32)
@@ -44,8 +47,11 @@ def create_app(settings: Settings, *, announce: TextIO | None = None) -> FastAPI
         except BaseException:
             engine.dispose()
             raise
+        hub = hub_factory()
+        await hub.start()
         app.state.engine = engine
         app.state.runner = runner
+        app.state.hub = hub
         if generated:
             stream = announce or sys.stdout
             print(f"gcs serve: no GCS_TOKEN set; this run's API token is {token}", file=stream,
@@ -53,6 +59,7 @@ def create_app(settings: Settings, *, announce: TextIO | None = None) -> FastAPI
         try:
             yield
         finally:
+            await hub.close()
             runner.close()
             engine.dispose()
 
@@ -66,6 +73,7 @@ def create_app(settings: Settings, *, announce: TextIO | None = None) -> FastAPI
     app.include_router(areas.router, dependencies=protected)
     app.include_router(vehicles.router, dependencies=protected)
     app.include_router(plans.router, dependencies=protected)
+    app.include_router(telemetry.router, dependencies=protected)
     _add_error_handlers(app)
     return app
 

@@ -220,6 +220,26 @@ class VehicleCreate(Strict):
         return raw.hex()
 
 
+class VehicleState(BaseModel):
+    """A vehicle's latest state as the service heard it; null where nothing is known yet."""
+
+    connected: bool = Field(description="the link is open and a HEARTBEAT came within 3 s")
+    heartbeat_age_s: float | None
+    mode: str | None
+    armed: bool | None
+    lat_deg: float | None
+    lon_deg: float | None
+    alt_rel_m: float | None
+    heading_deg: float | None
+    battery_pct: int | None
+    mission_seq: int | None
+    mission_total: int | None = Field(description="MISSION_CURRENT.total (items without home)")
+    mission_state: int | None = Field(description="MISSION_STATE: 2 not started, 3 active, "
+                                                  "5 complete")
+    items_reached: int = Field(description="items reported reached since the last upload or "
+                                           "start")
+
+
 class VehiclePublic(BaseModel):
     """A registered vehicle as the API shows it: whether it signs, never the key."""
 
@@ -229,6 +249,83 @@ class VehiclePublic(BaseModel):
     sysid: int
     signing: bool
     created_at: dt.datetime
+    state: VehicleState
+
+
+class TelemetryEvent(VehicleState):
+    """The data of one `state` Server-Sent Event."""
+
+    vehicle_id: int
+    plan_vehicle: str | None
+
+
+# --- putting plans on vehicles ---
+
+class UploadRequest(Strict):
+    """Which registered vehicles get the plan's vehicles, in plan order (uav1 first)."""
+
+    vehicle_ids: list[int] = Field(min_length=1, max_length=64)
+
+    @field_validator("vehicle_ids")
+    @classmethod
+    def _distinct(cls, ids: list[int]) -> list[int]:
+        if len(set(ids)) != len(ids):
+            raise ValueError("vehicle_ids lists a vehicle twice")
+        return ids
+
+
+class VehicleUploadPublic(BaseModel):
+    """How putting one plan vehicle's mission, fence and rally on its vehicle went."""
+
+    vehicle_id: int
+    plan_vehicle: str
+    ok: bool
+    mission_items: int
+    fence_items: int
+    rally_items: int
+    retries: int
+    elapsed_s: float
+    error: str | None
+
+
+class UploadResult(BaseModel):
+    """The outcome of an upload: ok when every vehicle holds and read back its lists."""
+
+    plan_id: int
+    ok: bool
+    vehicles: list[VehicleUploadPublic]
+
+
+class VehicleStartPublic(BaseModel):
+    """How arming and starting one vehicle's mission went."""
+
+    vehicle_id: int
+    ok: bool
+    error: str | None
+
+
+class StartResult(BaseModel):
+    """The outcome of starting missions: ok when every vehicle started."""
+
+    ok: bool
+    vehicles: list[VehicleStartPublic]
+
+
+class VehicleProgress(BaseModel):
+    """One plan vehicle's mission progress since the plan was started."""
+
+    vehicle_id: int
+    items_reached: int
+    mission_total: int
+    mission_state: int
+    complete: bool
+
+
+class PlanProgress(BaseModel):
+    """Each uploaded plan vehicle's progress and the share of required cells covered so far."""
+
+    vehicles: dict[str, VehicleProgress]
+    covered_fraction: float = Field(ge=0.0, le=1.0)
 
 
 # --- plans ---

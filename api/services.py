@@ -7,6 +7,7 @@ import json
 import math
 from typing import Any
 
+import numpy as np
 from fastapi import HTTPException, status
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
@@ -26,9 +27,11 @@ from api.schemas import (
     VehicleCreate,
     VehicleMissionPublic,
     VehiclePublic,
+    VehicleState,
     ZoneLocal,
     ZonePublic,
 )
+from api.telemetry import VehicleAccess
 from planner.area import Constraints
 from planner.area_doc import area_from_doc
 from planner.plan import Plan
@@ -194,11 +197,17 @@ def delete_vehicle(session: Session, vehicle: VehicleRecord) -> None:
     session.commit()
 
 
-def vehicle_public(vehicle: VehicleRecord) -> VehiclePublic:
-    """The API shape of a vehicle: whether it signs, never its key."""
+def vehicle_public(vehicle: VehicleRecord, state: dict[str, Any]) -> VehiclePublic:
+    """The API shape of a vehicle with its live state: whether it signs, never its key."""
     return VehiclePublic(id=vehicle.id, name=vehicle.name, url=vehicle.url, sysid=vehicle.sysid,
                          signing=vehicle.signing_key_hex is not None,
-                         created_at=_utc(vehicle.created_at))
+                         created_at=_utc(vehicle.created_at), state=VehicleState(**state))
+
+
+def vehicle_access(vehicle: VehicleRecord) -> VehicleAccess:
+    """How the hub reaches a registered vehicle (its key stays on the server)."""
+    key = None if vehicle.signing_key_hex is None else bytes.fromhex(vehicle.signing_key_hex)
+    return VehicleAccess(vehicle.id, vehicle.url, vehicle.sysid, key)
 
 
 # --- plans ---
@@ -376,3 +385,54 @@ def delete_plan(session: Session, plan: PlanRecord) -> None:
     """Delete a plan job and its results."""
     session.delete(plan)
     session.commit()
+
+
+# --- putting plans on vehicles ---
+
+def upload_assignments(session: Session, plan_id: int, vehicle_ids: list[int] | None
+                       ) -> tuple[Plan, list[tuple[VehicleAccess, str]]]:
+    """The done plan and which registered vehicle gets which plan vehicle (uav1 first).
+
+    Without `vehicle_ids` the plan's own vehicles, in order; 409 when it has none, 422 when
+    the count differs from the plan's vehicles, 404 for an unknown vehicle.
+    """
+    plan = done_plan(session, plan_id)
+    model = Plan.from_json(plan_document(plan))
+    names = [v.id for v in model.vehicles]
+    if vehicle_ids is None:
+        vehicle_ids = [v.vehicle_id for v in plan.vehicles]
+        if not vehicle_ids:
+            raise conflict(f"plan {plan_id} has no registered vehicles; send "
+                           f'{{"vehicle_ids": [...]}} with {len(names)} vehicle ids')
+    if len(vehicle_ids) != len(names):
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT,
+                            detail=f"vehicle_ids: plan {plan_id} has {len(names)} vehicles "
+                                   f"({', '.join(names)}), {len(vehicle_ids)} ids were given")
+    records = {v: session.get(VehicleRecord, v) for v in vehicle_ids}
+    missing = [v for v, r in records.items() if r is None]
+    if missing:
+        raise HTTPException(status.HTTP_404_NOT_FOUND,
+                            detail=f"vehicle_ids: vehicles {missing} not found")
+    return model, [(vehicle_access(records[v]), name)  # type: ignore[arg-type]
+                   for v, name in zip(vehicle_ids, names, strict=True)]
+
+
+def start_assignments(session: Session, plan_id: int, uploaded: list[tuple[int, str]]
+                      ) -> list[tuple[VehicleAccess, str]]:
+    """The vehicles a plan was uploaded to, for starting; 409 when it was uploaded to none."""
+    get_plan(session, plan_id)
+    found = [(session.get(VehicleRecord, vid), name) for vid, name in uploaded]
+    found = [(v, name) for v, name in found if v is not None]
+    if not found:
+        raise conflict(f"plan {plan_id} has not been uploaded to any vehicle; "
+                       f"POST /plans/{plan_id}/upload first")
+    return [(vehicle_access(v), name) for v, name in found]
+
+
+def progress_inputs(session: Session, plan_id: int) -> tuple[dict[str, Any], np.ndarray]:
+    """A done plan's document and its required cells (outside every restricted zone)."""
+    from planner.verify import required_cells
+
+    plan = done_plan(session, plan_id)
+    doc = plan_document(plan)
+    return doc, required_cells(doc)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import asyncio
 import json
 from collections.abc import AsyncIterator
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Request, Response, status
+from fastapi import APIRouter, Body, HTTPException, Query, Request, Response, status
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
@@ -15,8 +15,25 @@ from starlette.concurrency import run_in_threadpool
 
 from api import services
 from api.db import PlanRecord
-from api.deps import RunnerDep, SessionDep
-from api.schemas import PlanAccepted, PlanCreate, PlanPublic, VehicleMissionPublic
+from api.deps import (
+    QUERY_TOKEN_DESCRIPTION,
+    HubDep,
+    RunnerDep,
+    SessionDep,
+    accepts_query_token,
+)
+from api.schemas import (
+    PlanAccepted,
+    PlanCreate,
+    PlanProgress,
+    PlanPublic,
+    StartResult,
+    UploadRequest,
+    UploadResult,
+    VehicleMissionPublic,
+    VehicleStartPublic,
+    VehicleUploadPublic,
+)
 
 router = APIRouter(prefix="/plans", tags=["plans"])
 
@@ -105,8 +122,11 @@ def plan_events(plan_id: int, session: SessionDep, request: Request) -> Streamin
 
 
 @router.get("/{plan_id}/plan.json", responses={200: {"content": {"application/json": {}}}})
-def plan_json(plan_id: int, session: SessionDep) -> Response:
-    """The plan document (schema gcs.plan/1)."""
+@accepts_query_token
+def plan_json(plan_id: int, session: SessionDep,
+              token: Annotated[str | None, Query(description=QUERY_TOKEN_DESCRIPTION)] = None
+              ) -> Response:
+    """The plan document (schema gcs.plan/1); the token may also come as `?token=`."""
     plan = services.done_plan(session, plan_id)
     return Response(plan.plan_json, media_type="application/json")
 
@@ -175,3 +195,40 @@ def convergence(plan_id: int, session: SessionDep) -> Response:
                             detail=f"plan {plan_id} was made by the {plan.params['planner']} "
                                    "planner, which records no convergence history")
     return Response(convergence_png(plan.history), media_type="image/png")
+
+
+@router.post("/{plan_id}/upload", response_model=UploadResult)
+async def upload(plan_id: int, session: SessionDep, hub: HubDep,
+                 body: Annotated[UploadRequest | None, Body()] = None) -> UploadResult:
+    """Upload and verify every plan vehicle's mission, fence and rally on its vehicle.
+
+    Without a body the plan's own vehicles get them in order; a vehicle that fails is
+    reported with ok=false and the reason.
+    """
+    model, assignments = await run_in_threadpool(
+        services.upload_assignments, session, plan_id, None if body is None else body.vehicle_ids)
+    reports = await hub.upload(plan_id, model, assignments)
+    vehicles = [VehicleUploadPublic(
+        vehicle_id=access.vehicle_id, plan_vehicle=name, ok=r.ok, mission_items=r.mission_items,
+        fence_items=r.fence_items, rally_items=r.rally_items, retries=r.retries,
+        elapsed_s=round(r.elapsed_s, 3), error=r.error)
+        for (access, name), r in zip(assignments, reports, strict=True)]
+    return UploadResult(plan_id=plan_id, ok=all(v.ok for v in vehicles), vehicles=vehicles)
+
+
+@router.post("/{plan_id}/start", response_model=StartResult)
+async def start(plan_id: int, session: SessionDep, hub: HubDep) -> StartResult:
+    """Arm and start every vehicle the plan was uploaded to; progress counts from now."""
+    assignments = await run_in_threadpool(services.start_assignments, session, plan_id,
+                                          hub.uploaded(plan_id))
+    reports = await hub.start_missions(assignments)
+    vehicles = [VehicleStartPublic(vehicle_id=access.vehicle_id, ok=r.ok, error=r.error)
+                for (access, _), r in zip(assignments, reports, strict=True)]
+    return StartResult(ok=all(v.ok for v in vehicles), vehicles=vehicles)
+
+
+@router.get("/{plan_id}/progress", response_model=PlanProgress)
+def progress(plan_id: int, session: SessionDep, hub: HubDep) -> PlanProgress:
+    """Mission progress of each uploaded vehicle and the fraction of required cells covered."""
+    doc, required = services.progress_inputs(session, plan_id)
+    return PlanProgress(**hub.progress(plan_id, doc, required))

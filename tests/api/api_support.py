@@ -15,6 +15,9 @@ import uvicorn
 
 from api.app import create_app
 from api.settings import Settings
+from api.telemetry import TelemetryHub
+from mavlink_bridge.link import LinkError
+from mavlink_bridge.upload import VehicleStartReport, VehicleUploadReport
 
 TOKEN = "test-token-0123456789"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -22,6 +25,28 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 PLAN_TIMEOUT_S = 240.0
 SERVER_START_TIMEOUT_S = 20.0
 SMALL_PSO = {"planner": "pso", "particles": 16, "iterations": 20, "waypoints": 6}
+
+
+OFFLINE = "offline: this test opens no vehicle links"
+
+
+async def _no_link(url: str, _key: bytes | None) -> Any:
+    raise LinkError(f"{url}: {OFFLINE}")
+
+
+async def _no_upload(_plan: Any, targets: Any, **_kw: Any) -> list[VehicleUploadReport]:
+    return [VehicleUploadReport(t.vehicle_id, t.url, t.sysid, False, 0, 0, 0, 0, 0.0, OFFLINE)
+            for t in targets]
+
+
+async def _no_start(targets: Any, **_kw: Any) -> list[VehicleStartReport]:
+    return [VehicleStartReport(t.vehicle_id, t.url, t.sysid, False, 0.0, OFFLINE)
+            for t in targets]
+
+
+def offline_hub() -> TelemetryHub:
+    """A telemetry hub that opens no sockets: links, uploads and starts all fail at once."""
+    return TelemetryHub(opener=_no_link, uploader=_no_upload, starter=_no_start)
 
 
 def small_area(**changes: Any) -> dict[str, Any]:
@@ -43,10 +68,11 @@ def small_area(**changes: Any) -> dict[str, Any]:
 @contextlib.asynccontextmanager
 async def service(database_url: str, *, token: str | None = TOKEN, workers: int = 2,
                   raise_app_exceptions: bool = True,
-                  announce: Any = None) -> AsyncIterator[tuple[Any, httpx.AsyncClient]]:
+                  announce: Any = None, hub_factory: Any = offline_hub
+                  ) -> AsyncIterator[tuple[Any, httpx.AsyncClient]]:
     """The app started on a database, with an in-process client that sends the token."""
     app = create_app(Settings(database_url=database_url, token=token, plan_workers=workers),
-                     announce=announce)
+                     announce=announce, hub_factory=hub_factory)
     async with app.router.lifespan_context(app):
         # Unexpected errors are raised into the test rather than turned into a 500 reply,
         # so a test passing shows none happened.
@@ -88,13 +114,13 @@ def wait_plan_sync(client: httpx.Client, plan_id: int,
 
 
 @contextlib.contextmanager
-def live_server(settings: Settings) -> Iterator[str]:
+def live_server(settings: Settings, hub_factory: Any = offline_hub) -> Iterator[str]:
     """A uvicorn server on a free loopback port in a thread, stopped on exit even on failure."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
-    app = create_app(settings)
+    app = create_app(settings, hub_factory=hub_factory)
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()

@@ -8,6 +8,10 @@ from api_support import service
 pytestmark = pytest.mark.anyio
 KEY_HEX = "ab" * 16 + "cd" * 16
 BAD_KEY_HEX = "ef" * 31  # 31 bytes: refused, and must not be echoed either
+UNKNOWN_STATE = {"connected": False, "heartbeat_age_s": None, "mode": None, "armed": None,
+                 "lat_deg": None, "lon_deg": None, "alt_rel_m": None, "heading_deg": None,
+                 "battery_pct": None, "mission_seq": None, "mission_total": None,
+                 "mission_state": None, "items_reached": 0}
 
 
 async def test_register_list_get_and_delete(db_url: str) -> None:
@@ -22,7 +26,9 @@ async def test_register_list_get_and_delete(db_url: str) -> None:
                                                  "url": "udpin:0.0.0.0:14550"})).json()
         assert (plain["sysid"], plain["signing"]) == (1, False)
         assert [v["name"] for v in (await c.get("/vehicles")).json()] == ["uav-a", "uav-b"]
-        assert (await c.get(f"/vehicles/{vehicle['id']}")).json() == vehicle
+        again = (await c.get(f"/vehicles/{vehicle['id']}")).json()
+        assert {**again, "state": None} == {**vehicle, "state": None}
+        assert again["state"] == UNKNOWN_STATE
         assert (await c.delete(f"/vehicles/{vehicle['id']}")).status_code == 204
         r = await c.get(f"/vehicles/{vehicle['id']}")
         assert r.status_code == 404 and r.json() == {"detail": f"vehicle {vehicle['id']} not found"}
@@ -57,7 +63,7 @@ async def test_duplicate_name_is_a_conflict_and_keeps_the_first(db_url: str) -> 
         r = await c.post("/vehicles", json={"name": "uav-a", "url": "tcp:127.0.0.1:5761"})
         assert r.status_code == 409
         assert r.json() == {"detail": "a vehicle named 'uav-a' is already registered"}
-        assert (await c.get("/vehicles")).json() == [first]
+        assert [v["id"] for v in (await c.get("/vehicles")).json()] == [first["id"]]
 
 
 async def test_signing_key_never_appears_in_any_response(db_url: str) -> None:

@@ -776,6 +776,13 @@ function readout(ev) {
 }
 
 // ---------------------------------------------------------------- wiring
+// A link like /#token=... (as `gcs demo` prints) fills the token; the fragment never reaches
+// the server, and it is wiped from the address bar so it does not linger in the history.
+const fromLink = new URLSearchParams(location.hash.slice(1)).get("token");
+if (fromLink) {
+  localStorage.setItem(TOKEN_KEY, fromLink);
+  history.replaceState(null, "", location.pathname + location.search);
+}
 $("token").value = localStorage.getItem(TOKEN_KEY) || "";
 $("connect").onclick = connect;
 $("token").addEventListener("keydown", (e) => { if (e.key === "Enter") connect(); });

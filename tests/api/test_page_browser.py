@@ -100,7 +100,8 @@ def browser() -> Iterator[Browser]:
 
 
 @contextlib.contextmanager
-def open_page(browser: Browser, base: str) -> Iterator[tuple[Page, list[str], list[str]]]:
+def open_page(browser: Browser, base: str, path: str = "/"
+              ) -> Iterator[tuple[Page, list[str], list[str]]]:
     """A fresh page with every requested URL and every uncaught page error recorded."""
     context = browser.new_context(viewport={"width": 1440, "height": 900})
     page = context.new_page()
@@ -110,7 +111,7 @@ def open_page(browser: Browser, base: str) -> Iterator[tuple[Page, list[str], li
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.set_default_timeout(WAIT_MS)
     try:
-        page.goto(base + "/")
+        page.goto(base + path)
         yield page, requests, errors
     finally:
         context.close()
@@ -187,6 +188,21 @@ def test_a_wrong_token_is_shown_as_refused(browser: Browser, db_url: str) -> Non
             assert page.inner_text("#notices") in (
                 "GET /areas: token refused (401): invalid bearer token",
                 "GET /plans: token refused (401): invalid bearer token")
+        only_loopback(requests)
+        assert errors == []
+
+
+def test_a_token_in_the_link_fragment_connects_and_is_wiped(browser: Browser,
+                                                              db_url: str) -> None:
+    with serving(db_url) as base:
+        with open_page(browser, base, f"/#token={TOKEN}") as (page, requests, errors):
+            page.wait_for_function("() => document.getElementById('conn').textContent "
+                                   "=== 'connected'")
+            assert page.url == base + "/"
+            assert page.input_value("#token") == TOKEN
+            assert page.evaluate("() => localStorage.getItem('gcs-token')") == TOKEN
+            # The fragment never went to the server.
+            assert all("token=" not in u for u in requests)
         only_loopback(requests)
         assert errors == []
 

@@ -202,10 +202,10 @@ class PlannerAgent:
         targets_xy, target_level = self._targets(node_gain, remaining, snap)
         top = target_level == target_level.max()
         dist = np.linalg.norm(targets_xy - self.position_m[:2], axis=1)
-        leg_max = self.setup.settings.leg_lanes * self.setup.lattice.spacing_m
         nearest = int(np.argmin(np.where(top, dist, np.inf)))
         cells_transit = np.zeros(0, dtype=np.intp)
-        if dist[nearest] > 1.5 * leg_max or self.sortie == 1:
+        step_m = self.setup.lattice.spacing_m if snap else a.cell_size_m
+        if dist[nearest] > step_m + 1e-6 or self.sortie == 1:
             cells_transit = self._append(self._route(targets_xy[nearest]))
             node_gain = self._node_gain(self.own & (self.values > 0))
             if not (self.own & (self.values > 0)).any():
@@ -354,13 +354,9 @@ def greedy_walk(agent: PlannerAgent, problem: SortieProblem, node_gain: np.ndarr
             options.sort(key=lambda o: o[:3])
             _, _, _, k, nxt, d = options[0]
         else:
-            cand = np.flatnonzero(alive & (level == top))
-            if not len(cand):
-                break
-            dist = np.linalg.norm(targets_xy[cand] - pos, axis=1)
-            k = int(cand[int(np.argmin(dist))])
-            nxt = targets_xy[k]
-            d = nxt - pos
+            # No neighbour left to sweep: end the seed here. The agent flies the jump to
+            # the next target as a transit, where turns are repaired, so seeds stay legal.
+            break
         alive[k] = False
         moves.append(nxt.copy())
         heading = d / max(np.linalg.norm(d), 1e-9)
@@ -414,13 +410,20 @@ def _points_in_raster(xy: np.ndarray, raster: np.ndarray, resolution_m: float) -
 
 def _node_cells(area: Area, lattice: SurveyLattice) -> list[np.ndarray]:
     """Flat indices of the cells each lattice node surveys from where it stands."""
-    centres = area.cell_centres_m().reshape(-1, 2)
+    cell = area.cell_size_m
     r = area.constraints.sensor_radius_m
-    out = []
-    for p in lattice.node_xy_m().reshape(-1, 2):
-        d = np.hypot(centres[:, 0] - p[0], centres[:, 1] - p[1])
-        out.append(np.flatnonzero(d <= r + 1e-9))
-    return out
+    nodes = lattice.node_xy_m().reshape(-1, 2)
+    reach = int(np.ceil(r / cell)) + 1
+    dr, dc = np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1),
+                         indexing="ij")
+    rows = np.floor(nodes[:, 1] / cell).astype(np.intp)[:, None] + dr.ravel()
+    cols = np.floor(nodes[:, 0] / cell).astype(np.intp)[:, None] + dc.ravel()
+    inside = (rows >= 0) & (rows < area.rows) & (cols >= 0) & (cols < area.cols)
+    dx = (cols + 0.5) * cell - nodes[:, :1]
+    dy = (rows + 0.5) * cell - nodes[:, 1:]
+    hit = inside & (dx * dx + dy * dy <= r * r + 1e-9)
+    flat = rows * area.cols + cols
+    return [np.sort(flat[k][hit[k]]) for k in range(len(nodes))]
 
 
 def zone_raster(area: Area, resolution_m: float) -> np.ndarray:

@@ -18,10 +18,15 @@ from planner.terrain import Terrain
 class FitnessWeights:
     """Objective weights (equation 4), the penalty P per violated constraint, model constants."""
 
-    energy: float = 1.0
+    # The paper leaves w1 open; 5 makes a leg's length weigh against the cells it gains, which
+    # keeps sweeps on the lanes (benchmarks/planner_quality.py: makespan within 0.77-0.89 of
+    # the lawnmower's on both paper scenarios, seeds 1-5, against 0.86-1.48 with w1 = 1).
+    energy: float = 5.0
     risk: float = 1.0
     importance: float = 3.0
-    penalty: float = -5.0
+    # Larger than the objective's whole range [-(w1 + w2), w3], so any violation ranks a
+    # path below every legal one.
+    penalty: float = -10.0
     power_w: float = 20.0
     altitude_risk_eta: float = 1.0
     phi_environment: float = 1.0
@@ -92,8 +97,14 @@ def terrain_violations(samples_m: np.ndarray, terrain: Terrain, clearance_m: flo
 
     samples (P, legs, K, 3).
     """
-    ground = terrain.height_at(samples_m[..., 0], samples_m[..., 1])
-    low = samples_m[..., 2] < ground + clearance_m - 1e-6
+    # Only samples below the highest ground plus clearance can be too low: look up the
+    # terrain for those alone.
+    suspect = samples_m[..., 2] < terrain.max_height_m + clearance_m
+    low = np.zeros(suspect.shape, dtype=bool)
+    if suspect.any():
+        pts = samples_m[suspect]
+        ground = terrain.height_at(pts[:, 0], pts[:, 1])
+        low[suspect] = pts[:, 2] < ground + clearance_m - 1e-6
     return np.any(low, axis=2).sum(axis=1)
 
 
@@ -118,13 +129,15 @@ def separation_violations(samples_m: np.ndarray, sample_times_s: np.ndarray,
     count = np.zeros(samples_m.shape[0], dtype=np.int64)
     flat_t = sample_times_s.reshape(samples_m.shape[0], -1)
     flat_p = samples_m.reshape(samples_m.shape[0], -1, 3)
+    limit2 = min_separation_m * min_separation_m
     for times, points in others:
         airborne = (flat_t >= times[0]) & (flat_t <= times[-1])
         if not airborne.any():
             continue
-        other = np.stack([np.interp(flat_t, times, points[:, d]) for d in range(3)], axis=-1)
-        close = airborne & (np.linalg.norm(flat_p - other, axis=-1) < min_separation_m)
-        count += close.sum(axis=1)
+        d2 = np.zeros(flat_t.shape)
+        for d in range(3):
+            d2 += (flat_p[..., d] - np.interp(flat_t, times, points[:, d])) ** 2
+        count += (airborne & (d2 < limit2)).sum(axis=1)
     return count
 
 

@@ -71,23 +71,74 @@ def survey_lattice(area: Area) -> SurveyLattice:
 
 
 def partition_cells(area: Area, vehicles: int, required: np.ndarray) -> np.ndarray:
-    """Share the required cells among vehicles as pie slices of equal count around the centre.
+    """Share the required cells among vehicles as pie slices around the centre.
 
     Every slice reaches the area's edge, so each vehicle can survey its part of the
-    high-importance edge ring first. Returns an int (rows, cols) of owner index, -1 where
-    nothing is required.
+    high-importance edge ring first. Slice sizes balance each vehicle's estimated flight:
+    the lanes its cells need plus the transit from the base station and back, so slices
+    far from the base get fewer cells. Returns an int (rows, cols) of owner index, -1
+    where nothing is required.
     """
     owner = np.full((area.rows, area.cols), -1, dtype=np.int32)
     centres = area.cell_centres_m()
     cx, cy = area.width_m / 2.0, area.height_m / 2.0
     bx, by = area.base_station_m
-    # Start the angular sweep opposite the base station so the slices adjacent to the base
-    # (short transit) and the far ones (long transit) alternate in the vehicle order.
+    # Start the angular sweep opposite the base station, so a slice never wraps around it.
     start = np.arctan2(by - cy, bx - cx) + np.pi
     angle = np.mod(np.arctan2(centres[..., 1] - cy, centres[..., 0] - cx) - start, 2 * np.pi)
     flat = np.flatnonzero(required.ravel())
     order = flat[np.argsort(angle.ravel()[flat], kind="stable")]
-    for k, chunk in enumerate(np.array_split(order, vehicles)):
+    if len(order) <= vehicles:
+        for k, cell in enumerate(order):
+            owner.ravel()[cell] = k
+        return owner
+    xy = centres.reshape(-1, 2)[order]
+    block = survey_lattice(area).block
+    lane_per_cell_m = area.cell_size_m / block
+    to_base = np.hypot(xy[:, 0] - bx, xy[:, 1] - by)
+    cum_x = np.concatenate([[0.0], np.cumsum(xy[:, 0])])
+    cum_y = np.concatenate([[0.0], np.cumsum(xy[:, 1])])
+
+    def cost(i: int, j: int) -> float:
+        n = j - i
+        mx = (cum_x[j] - cum_x[i]) / n
+        my = (cum_y[j] - cum_y[i]) / n
+        # Out to the slice's nearest cell, home from its centroid (where a sweep that
+        # works from the rim inwards tends to end).
+        return n * lane_per_cell_m + float(to_base[i:j].min()) + float(np.hypot(mx - bx, my - by))
+
+    def cuts_for(limit: float) -> list[int] | None:
+        cuts = [0]
+        while cuts[-1] < len(order):
+            i = cuts[-1]
+            lo, hi = i + 1, len(order)
+            if cost(i, lo) > limit:
+                return None
+            while lo < hi:
+                mid = (lo + hi + 1) // 2
+                if cost(i, mid) <= limit:
+                    lo = mid
+                else:
+                    hi = mid - 1
+            cuts.append(lo)
+            if len(cuts) - 1 > vehicles:
+                return None
+        return cuts
+
+    lo_t, hi_t = 0.0, cost(0, len(order)) + 1.0
+    best = None
+    for _ in range(60):
+        mid = (lo_t + hi_t) / 2
+        cuts = cuts_for(mid)
+        if cuts is None:
+            lo_t = mid
+        else:
+            best, hi_t = cuts, mid
+    if best is None or len(best) - 1 < vehicles:
+        chunks = np.array_split(order, vehicles)
+    else:
+        chunks = [order[best[k]:best[k + 1]] for k in range(vehicles)]
+    for k, chunk in enumerate(chunks):
         owner.ravel()[chunk] = k
     return owner
 

@@ -70,11 +70,10 @@ class SortieProblem:
         self.lower, self.upper = lo, hi
         horizon_s = n * self.leg_max_m * np.sqrt(2) / c.speed_mps
         box_m = n * self.leg_max_m * np.sqrt(2) + c.min_separation_m
-        self.near_others = [
-            (t, p) for t, p in self.others
-            if t[-1] >= self.start_time_s and t[0] <= self.start_time_s + horizon_s
-            and np.min(np.linalg.norm(p[:, :2] - self.start_m[:2], axis=1)) <= box_m
-        ]
+        self.near_others = [track for track in self.others
+                            if _can_meet(track, self.start_m, self.start_time_s, horizon_s,
+                                         c.speed_mps, c.min_separation_m)]
+        del box_m
 
     def decode(self, positions: np.ndarray) -> np.ndarray:
         """Particles (P, 3 W) -> paths (P, W + 1, 3) starting at the sortie's start."""
@@ -202,6 +201,33 @@ class SortieProblem:
     def fitness(self, positions: np.ndarray) -> np.ndarray:
         """The dynamic fitness of each particle (the PSO objective)."""
         return self.evaluate(positions)["fitness"]
+
+
+def _can_meet(track: tuple[np.ndarray, np.ndarray], start_m: np.ndarray, start_time_s: float,
+              horizon_s: float, speed_mps: float, min_separation_m: float) -> bool:
+    """Whether another vehicle's track comes within reach of this sortie at some instant.
+
+    This vehicle is at most speed * (t - start) from its start at time t, so a stretch of
+    the other track farther than that (plus the separation) from the start cannot conflict.
+    """
+    times, points = track
+    t0, t1 = start_time_s, start_time_s + horizon_s
+    if times[-1] < t0 or times[0] > t1:
+        return False
+    keep = (times > t0) & (times < t1)
+    ts = np.concatenate([[max(t0, times[0])], times[keep], [min(t1, times[-1])]])
+    xy = np.stack([np.interp(ts, times, points[:, 0]), np.interp(ts, times, points[:, 1])],
+                  axis=1)
+    if len(ts) == 1:
+        return bool(np.hypot(*(xy[0] - start_m[:2])) <= speed_mps * (ts[0] - t0)
+                    + min_separation_m)
+    a, b = xy[:-1], xy[1:]
+    ab = b - a
+    length2 = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    u = np.clip(np.sum((start_m[:2] - a) * ab, axis=1) / length2, 0.0, 1.0)
+    gap = np.hypot(*(a + u[:, None] * ab - start_m[:2]).T)
+    reach = speed_mps * (ts[1:] - t0) + min_separation_m
+    return bool(np.any(gap <= reach))
 
 
 @dataclass(frozen=True)

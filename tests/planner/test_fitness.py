@@ -273,11 +273,16 @@ def test_separation_with_disjoint_windows_is_clear():
 # --- dynamic fitness (equations 3, 4, 18) ----------------------------------------------------
 
 def test_dynamic_fitness_is_weighted_objective_plus_penalty():
-    w = FitnessWeights()  # w1 = w2 = 1, w3 = 3, P = -5
+    w = FitnessWeights(energy=1.0, penalty=-5.0)  # w1 = w2 = 1, w3 = 3, P = -5
     got = dynamic_fitness(np.array([0.3, 0.0]), np.array([0.2, 0.0]), np.array([0.5, 1.0]),
                           np.array([2, 0]), w)
     # -0.3 - 0.2 + 3 * 0.5 + 2 * (-5) = -9.0; 3 * 1 = 3.
     np.testing.assert_allclose(got, [-9.0, 3.0], rtol=1e-12)
+
+
+def test_default_weights():
+    w = FitnessWeights()
+    assert (w.energy, w.risk, w.importance, w.penalty) == (5.0, 1.0, 3.0, -10.0)
 
 
 def test_dynamic_fitness_honours_custom_weights():
@@ -290,10 +295,11 @@ def test_dynamic_fitness_honours_custom_weights():
 @settings(max_examples=50, deadline=None)
 @given(st.integers(0, 5), st.floats(0, 1), st.floats(0, 1), st.floats(0, 1))
 def test_any_violation_costs_more_than_the_whole_objective_range(n, ec, fre, sai):
-    # The objective spans [-2, 3]; one violation at P = -5 puts a path below every clean one.
+    # The objective spans [-(5 + 1), 3]; one violation at P = -10 puts a path below every
+    # clean one.
     w = FitnessWeights()
     f = dynamic_fitness(np.array([ec]), np.array([fre]), np.array([sai]), np.array([n]), w)[0]
     if n:
-        assert f <= -2.0 + 1e-12
+        assert f < -6.0
     else:
-        assert -2.0 <= f <= 3.0
+        assert -6.0 <= f <= 3.0

@@ -108,26 +108,33 @@ def _check_partition(owner: np.ndarray, required: np.ndarray, vehicles: int) -> 
     sizes = np.bincount(owner[owner >= 0], minlength=vehicles)
     assert len(sizes) == vehicles
     assert sizes.sum() == required.sum()
-    assert sizes.max() - sizes.min() <= 1
+    if required.sum() >= vehicles:
+        assert sizes.min() >= 1
 
 
-def test_partition_of_the_paper_area_is_equal_and_exact():
+def test_partition_of_the_paper_area_gives_far_slices_fewer_cells():
     zones = (Zone.rectangle("zone-1", 200.0, 600.0, 300.0, 800.0),
              Zone.rectangle("zone-2", 600.0, 200.0, 800.0, 300.0),
              Zone.rectangle("zone-3", 500.0, 400.0, 600.0, 600.0))
     area = _area(20, 20, 50.0, 40.0, zones, (500.0, 0.0))
     required = area.required_cells()
-    # Zones hold 2x4 + 4x2 + 2x4 = 24 cells: 376 free, 94 each.
+    # Zones hold 2x4 + 4x2 + 2x4 = 24 cells: 376 free.
     assert int(required.sum()) == 376
     owner = partition_cells(area, 4, required)
     _check_partition(owner, required, 4)
-    assert np.bincount(owner[owner >= 0]).tolist() == [94, 94, 94, 94]
+    sizes = np.bincount(owner[owner >= 0])
+    centres = area.cell_centres_m()
+    to_base = [np.hypot(*(centres[owner == k].mean(axis=0) - (500.0, 0.0))) for k in range(4)]
+    # Balancing the flight (lanes + transit) gives the slice farthest from the base fewer
+    # cells than the nearest one, and every slice a reasonable share.
+    assert sizes[int(np.argmax(to_base))] < sizes[int(np.argmin(to_base))]
+    assert sizes.min() >= 0.5 * 376 / 4
 
 
 @settings(max_examples=40, deadline=None)
 @given(rows=st.integers(1, 12), cols=st.integers(1, 12), vehicles=st.integers(1, 7),
        seed=st.integers(0, 1000))
-def test_partition_shares_any_required_mask_equally(rows, cols, vehicles, seed):
+def test_partition_shares_any_required_mask_exactly(rows, cols, vehicles, seed):
     area = _area(rows, cols, 50.0, 40.0)
     required = np.random.default_rng(seed).random((rows, cols)) < 0.7
     owner = partition_cells(area, vehicles, required)

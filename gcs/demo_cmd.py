@@ -255,7 +255,7 @@ def _flight_table(flights: list[_Flight], doc: dict[str, Any], time_scale: float
 
 
 async def _demo(args: argparse.Namespace, sock: socket.socket, db_path: Path, token: str,
-                out: TextIO, stop: asyncio.Event) -> int:
+                out: TextIO) -> int:
     from api.app import create_app
     from api.settings import Settings
     from sitl_mock.fleet import Fleet
@@ -277,6 +277,7 @@ async def _demo(args: argparse.Namespace, sock: socket.socket, db_path: Path, to
                 raise DemoError("the service did not start in time")
             await asyncio.sleep(0.02)
         _say(out, f"service on {base}/ with database {db_path}")
+        _say(out, f"web page: {base}/#token={token}")
         await fleet.start()
         _say(out, f"{args.vehicles} mock vehicles at the base station, time x{args.time_scale:g}: "
                   + " ".join(fleet.urls))
@@ -289,15 +290,13 @@ async def _demo(args: argparse.Namespace, sock: socket.socket, db_path: Path, to
                   "reported", file=out, flush=True)
             for line in _flight_table(report.flights, report.plan_doc, args.time_scale):
                 print(line, file=out, flush=True)
-        _say(out, f"web page: {base}/#token={token}")
         ok = all(f.complete for f in report.flights)
         if args.exit_when_done:
             return 0 if ok else 1
-        _say(out, "everything keeps running; press Ctrl-C to stop")
-        waiter = asyncio.create_task(stop.wait())
-        await asyncio.wait([waiter, serving], return_when=asyncio.FIRST_COMPLETED)
-        waiter.cancel()
-        return 0 if ok else 1
+        _say(out, f"everything keeps running at {base}/; press Ctrl-C to stop")
+        # Runs until Ctrl-C cancels this task (see run); the service ending is a failure.
+        await asyncio.shield(serving)
+        raise DemoError("the service stopped")
     finally:
         server.should_exit = True
         with contextlib.suppress(Exception):
@@ -358,12 +357,24 @@ def run(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
         return 2
 
     async def main() -> int:
-        stop = asyncio.Event()
+        # Ctrl-C (or SIGTERM) cancels the demo in whatever step it is; its cleanup then
+        # stops the service and the vehicles before the process ends.
+        demo = asyncio.create_task(_demo(args, sock, db_path, token, stdout))
+        stopped = asyncio.Event()
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-                loop.add_signal_handler(sig, stop.set)
-        return await _demo(args, sock, db_path, token, stdout, stop)
+                loop.add_signal_handler(sig, stopped.set)
+        waiter = asyncio.create_task(stopped.wait())
+        await asyncio.wait([demo, waiter], return_when=asyncio.FIRST_COMPLETED)
+        waiter.cancel()
+        if demo.done():
+            return demo.result()
+        demo.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await demo
+        _say(stdout, "stopped")
+        return 0
 
     try:
         return asyncio.run(main())

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import re
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +80,32 @@ def test_demo_refuses_a_port_in_use_with_one_line_and_status_2(tmp_path: Path) -
     assert done.stdout == ""
     assert re.fullmatch(rf"gcs demo: error: port {port} on 127\.0\.0\.1 is not available "
                         r"\(.+\)\n", done.stderr), done.stderr
+
+
+@pytest.mark.socket
+def test_ctrl_c_stops_the_demo_cleanly_in_the_middle_of_a_run(tmp_path: Path) -> None:
+    proc = subprocess.Popen(DEMO + ["--port", "0", "--time-scale", "5",
+                                    "--db", str(tmp_path / "demo.db")],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        seen = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            assert line, "the demo ended before it planned: " + "".join(seen)
+            seen.append(line)
+            if line.startswith("gcs demo: upload uav4"):
+                break
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, err
+    assert out.endswith("gcs demo: stopped\n")
+    assert err == ""
 
 
 def test_demo_refuses_bad_options(tmp_path: Path) -> None:

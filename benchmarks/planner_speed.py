@@ -1,8 +1,9 @@
 """Planning time per scenario and PSO swarm-evaluation throughput against two baselines.
 
-Throughput is particle-waypoints scored per second on the same sortie fitness: our
-vectorised swarm evaluation, a plain per-particle Python loop over it, and pyswarms'
-GlobalBestPSO driving the same objective. All three run in this process, in this run.
+Throughput is particle-waypoints scored per second by a whole PSO run on the same sortie
+fitness (uav1's first sortie on paper-20x20): our optimiser with the vectorised swarm
+objective, the same with the objective called per particle in a Python loop, and pyswarms'
+GlobalBestPSO. All three run in this process, in this run.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 import numpy as np
 
 from planner.agents import PlannerAgent
+from planner.pso import PsoSettings, optimise
 from planner.pso_planner import PlannerSettings, agent_setups, plan_pso
 from planner.scenarios import scenario
 from planner.sortie import SortieProblem
@@ -34,32 +36,38 @@ def first_sortie_problem() -> SortieProblem:
         node_value=agent._node_gain(remaining))
 
 
-def throughput(problem: SortieProblem, particles: int = 64, rounds: int = 50) -> dict[str, float]:
-    """Particle-waypoints per second for the three ways of scoring a swarm."""
-    rng = np.random.default_rng(0)
-    span = problem.upper - problem.lower
-    swarm = problem.lower + rng.random((particles, span.size)) * span
-    n_wp = problem.settings.waypoints
+def throughput(problem: SortieProblem, particles: int = 64,
+               iterations: int = 50) -> dict[str, float]:
+    """Particle-waypoints scored per second by three whole PSO runs on the same fitness.
+
+    Ours with the vectorised swarm objective, ours with the objective called particle by
+    particle (a plain Python loop), and pyswarms' GlobalBestPSO with the same coefficients.
+    """
+    settings = PsoSettings.mpso(particles, iterations)
+    work = particles * problem.settings.waypoints * (iterations + 1)
     t0 = time.perf_counter()
-    for _ in range(rounds):
-        problem.fitness(swarm)
-    vectorised = particles * n_wp * rounds / (time.perf_counter() - t0)
+    optimise(problem.fitness, problem.lower, problem.upper, settings, np.random.default_rng(0))
+    out = {"ours_vectorised": work / (time.perf_counter() - t0)}
+
+    def one_by_one(positions: np.ndarray) -> np.ndarray:
+        return np.array([problem.fitness(p[None, :])[0] for p in positions])
+
+    loop_iterations = max(1, iterations // 10)
+    loop_work = particles * problem.settings.waypoints * (loop_iterations + 1)
     t0 = time.perf_counter()
-    for _ in range(max(1, rounds // 10)):
-        for p in swarm:
-            problem.fitness(p[None, :])
-    loop = particles * n_wp * max(1, rounds // 10) / (time.perf_counter() - t0)
-    out = {"vectorised": vectorised, "per_particle_loop": loop}
+    optimise(one_by_one, problem.lower, problem.upper,
+             PsoSettings.mpso(particles, loop_iterations), np.random.default_rng(0))
+    out["per_particle_loop"] = loop_work / (time.perf_counter() - t0)
     try:
         import pyswarms as ps
     except ImportError:
         return out
-    bounds = (problem.lower, problem.upper)
-    opt = ps.single.GlobalBestPSO(n_particles=particles, dimensions=span.size,
-                                  options={"c1": 2.0, "c2": 2.0, "w": 0.8}, bounds=bounds)
+    opt = ps.single.GlobalBestPSO(n_particles=particles, dimensions=problem.lower.size,
+                                  options={"c1": 2.0, "c2": 2.0, "w": 0.8},
+                                  bounds=(problem.lower, problem.upper))
     t0 = time.perf_counter()
-    opt.optimize(lambda x: -problem.fitness(x), iters=rounds, verbose=False)
-    out["pyswarms_globalbest"] = particles * n_wp * rounds / (time.perf_counter() - t0)
+    opt.optimize(lambda x: -problem.fitness(x), iters=iterations + 1, verbose=False)
+    out["pyswarms_globalbest"] = work / (time.perf_counter() - t0)
     return out
 
 
@@ -70,12 +78,15 @@ def main() -> None:
     for name in ("paper-20x20", "paper-30x30", "large"):
         s = scenario(name)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         plan = plan_pso(s.area, s.vehicles, seed=1)
         elapsed = time.perf_counter() - t0
-        print(f"plan {name:<12} {s.vehicles:>2} UAVs: {elapsed:6.2f} s, coverage "
-              f"{100 * plan.metrics['coverage']:.1f} %, makespan {plan.metrics['makespan_s']:.0f} s")
+        cpu = time.process_time() - c0
+        print(f"plan {name:<12} {s.vehicles:>2} UAVs: {elapsed:6.2f} s wall, {cpu:6.2f} s CPU, "
+              f"coverage {100 * plan.metrics['coverage']:.1f} %, "
+              f"makespan {plan.metrics['makespan_s']:.0f} s")
     rates = throughput(first_sortie_problem())
-    base = rates["vectorised"]
+    base = rates["ours_vectorised"]
     for k, v in rates.items():
         print(f"throughput {k:<22} {v:12.0f} particle-waypoints/s  (vectorised / this = "
               f"{base / v:6.1f}x)")

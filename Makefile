@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/gcs plan --scenario paper-20x20 --seed 1 --out out/paper-20x20
+	$(BIN)/gcs demo
 
 test: $(STAMP)
 	scripts/ensure-chromium

@@ -11,21 +11,16 @@ from planner.area import AreaError
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    from gcs import plan_cmd
+    from gcs import demo_cmd, plan_cmd, serve_cmd, upload_cmd
 
     parser = argparse.ArgumentParser(prog="gcs", description="MAVLink ground-control planning")
     sub = parser.add_subparsers(dest="command", required=True)
-    plan = sub.add_parser("plan", help="plan full-coverage missions and verify them")
-    plan_cmd.add_arguments(plan)
+    plan_cmd.add_arguments(sub.add_parser("plan", help="plan full-coverage missions and verify"))
     sub.add_parser("sitl", help="run mock autopilots (see gcs sitl --help)", add_help=False)
-    from gcs import serve_cmd
-
-    serve = sub.add_parser("serve", help="run the REST service")
-    from gcs import upload_cmd
-
-    upload = sub.add_parser("upload", help="upload a plan's missions and verify them")
-    upload_cmd.add_arguments(upload)
-    serve_cmd.add_arguments(serve)
+    upload_cmd.add_arguments(sub.add_parser("upload", help="upload a plan and verify it"))
+    serve_cmd.add_arguments(sub.add_parser("serve", help="run the REST service"))
+    demo_cmd.add_arguments(sub.add_parser(
+        "demo", help="service + mock fleet: plan, upload and fly paper-20x20"))
     return parser
 
 
@@ -38,26 +33,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return sitl_main(args_list[1:])
     parser = build_parser()
     args = parser.parse_args(args_list)
+    from gcs import demo_cmd, plan_cmd, serve_cmd, upload_cmd
+
+    commands = {"plan": plan_cmd.run, "upload": upload_cmd.run, "serve": serve_cmd.run,
+                "demo": demo_cmd.run}
     try:
-        if args.command == "plan":
-            from gcs import plan_cmd
-
-            return plan_cmd.run(args, sys.stdout, sys.stderr)
-        if args.command == "upload":
-            from gcs import upload_cmd
-
-            return upload_cmd.run(args, sys.stdout, sys.stderr)
-        if args.command == "serve":
-            from gcs import serve_cmd
-
-            return serve_cmd.run(args, sys.stdout, sys.stderr)
+        return commands[args.command](args, sys.stdout, sys.stderr)
     except AreaError as exc:
         print(f"gcs {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"gcs {args.command}: interrupted", file=sys.stderr)
         return 130
-    return 2
 
 
 if __name__ == "__main__":

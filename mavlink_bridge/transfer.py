@@ -12,6 +12,17 @@ mission items, which a caller on a fast link may pass as `timeout_s`. The vehicl
 own clock: ArduPilot re-requests an unanswered item every 1 s and gives up after 8 s with
 MISSION_ACK OPERATION_CANCELLED, which is why 1.5 s x 5 retries outlasts its patience and
 a silent GCS-side retry never races its re-requests (each request resets our timer).
+
+On a lossy link a fixed timer makes every lost packet cost a whole timeout, so a transfer
+may instead estimate the round trip (`min_timeout_s` given): the resend timer is then
+smoothed RTT + 4 x its variation, as TCP's RFC 6298 computes it, kept between
+`min_timeout_s` and `timeout_s`, sampled only from answers to messages sent once (Karn's
+rule), kept for the first two resends of a silence and doubled after each further one.
+An upload also steps past a lost request: ArduPilot accepts the item it expects next
+whether or not it has asked for it yet (MissionItemProtocol::handle_mission_item checks
+only `seq == request_i`), so when our resend of item k draws INVALID_SEQUENCE, the
+vehicle already holds k and we send k + 1 at once instead of waiting for its 1 s
+re-request.
 """
 
 from __future__ import annotations
@@ -40,6 +51,11 @@ from mavlink_bridge.mission import MissionItem, MissionType
 DEFAULT_TIMEOUT_S = 1.5
 DEFAULT_RETRIES = 5
 
+# Resends at the estimated round trip before the adaptive timer starts doubling: a lost
+# packet on a radio is chance, not congestion, and doubling at once would make a 20 %
+# loss link pay 0.72^n-weighted waits; a vehicle that stays silent is still met with
+# seconds-long waits within the retry budget.
+_QUICK_RESENDS = 2
 # MAV_COMP_ID_ALL / broadcast system id: a target of 0 means "everyone".
 _BROADCAST = 0
 
@@ -88,6 +104,7 @@ class TransferStats:
     retries: int
     messages_sent: int
     duplicates_ignored: int
+    items_sent_ahead: int = 0
 
 
 class Transfer(Protocol):
@@ -134,15 +151,24 @@ class _TransferBase:
     """Timer, retry, addressing and bookkeeping shared by every operation."""
 
     def __init__(self, address: Address, mission_type: MissionType, timeout_s: float,
-                 retries: int) -> None:
+                 retries: int, min_timeout_s: float | None = None) -> None:
         if timeout_s <= 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s}")
         if retries < 0:
             raise ValueError(f"retries must be >= 0, got {retries}")
+        if min_timeout_s is not None and not 0 < min_timeout_s <= timeout_s:
+            raise ValueError(f"min_timeout_s must be in (0, timeout_s], got {min_timeout_s}")
         self.address = address
         self.mission_type = MissionType(mission_type)
         self.timeout_s = timeout_s
         self.retries = retries
+        self.min_timeout_s = min_timeout_s
+        # Round-trip estimate (adaptive timer only): smoothed RTT, its variation, the current
+        # resend timeout, and when the awaited message went out if it went out only once.
+        self._srtt_s: float | None = None
+        self._rttvar_s = 0.0
+        self._rto_s = timeout_s
+        self._probe_s: float | None = None
         self._state = TransferState.IDLE
         self._error: MissionError | None = None
         self._deadline_s: float | None = None
@@ -193,6 +219,7 @@ class _TransferBase:
             raise RuntimeError(f"transfer already started (state {self._state.value})")
         self._state = TransferState.IN_PROGRESS
         self._arm(now_s)
+        self._probe_s = now_s
         return self._send(self._begin(now_s))
 
     def on_message(self, msg: object, now_s: float) -> list[MissionMessage]:
@@ -218,6 +245,9 @@ class _TransferBase:
             return self._send(self._on_give_up())
         self._silent_resends += 1
         self._retries_total += 1
+        if self.min_timeout_s is not None and self._silent_resends > _QUICK_RESENDS:
+            self._rto_s = min(self._rto_s * 2.0, self.timeout_s)  # back off while silent
+        self._probe_s = None  # an answer could be to either copy: no RTT sample from it
         self._arm(now_s)
         return self._send(self._resend())
 
@@ -285,13 +315,42 @@ class _TransferBase:
             return False
         return address.target_component in (_BROADCAST, ours.source_component)
 
-    def _arm(self, now_s: float) -> None:
-        self._deadline_s = now_s + self.timeout_s
+    @property
+    def resend_timeout_s(self) -> float:
+        """The wait before the next resend: `timeout_s`, or the round-trip estimate."""
+        return self.timeout_s if self.min_timeout_s is None else self._rto_s
 
-    def _progress_heard(self, now_s: float) -> None:
-        """The vehicle moved the operation on: restart the timer and the retry budget."""
+    def _arm(self, now_s: float) -> None:
+        self._deadline_s = now_s + self.resend_timeout_s
+
+    def _progress_heard(self, now_s: float, *, answers_probe: bool = True) -> None:
+        """The vehicle moved the operation on: restart the timer and the retry budget.
+
+        `answers_probe` says the message answers the one we sent last (not a re-request
+        of something older), so its delay is a round-trip sample when that went out once.
+        """
+        if answers_probe and self._probe_s is not None and self.min_timeout_s is not None:
+            self._sample_rtt(now_s - self._probe_s)
+        elif self._srtt_s is not None and self.min_timeout_s is not None:
+            # The silence is over: the back-off was for it, not for the next message.
+            self._rto_s = self._rto_from_estimate()
         self._silent_resends = 0
+        self._probe_s = now_s  # what we send in answer now is the next awaited message
         self._arm(now_s)
+
+    def _sample_rtt(self, rtt_s: float) -> None:
+        # RFC 6298 section 2: alpha 1/8, beta 1/4, RTO = SRTT + 4 * RTTVAR.
+        if self._srtt_s is None:
+            self._srtt_s, self._rttvar_s = rtt_s, rtt_s / 2.0
+        else:
+            self._rttvar_s = 0.75 * self._rttvar_s + 0.25 * abs(self._srtt_s - rtt_s)
+            self._srtt_s = 0.875 * self._srtt_s + 0.125 * rtt_s
+        self._rto_s = self._rto_from_estimate()
+
+    def _rto_from_estimate(self) -> float:
+        assert self._srtt_s is not None and self.min_timeout_s is not None
+        return min(max(self._srtt_s + 4.0 * self._rttvar_s, self.min_timeout_s),
+                   self.timeout_s)
 
     def _send(self, msgs: list[MissionMessage]) -> list[MissionMessage]:
         self._sent += len(msgs)
@@ -335,21 +394,31 @@ class UploadTransfer(_TransferBase):
 
     def __init__(self, address: Address, mission_type: MissionType,
                  items: Sequence[MissionItem], *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                 retries: int = DEFAULT_RETRIES) -> None:
-        super().__init__(address, mission_type, timeout_s, retries)
+                 retries: int = DEFAULT_RETRIES, min_timeout_s: float | None = None) -> None:
+        super().__init__(address, mission_type, timeout_s, retries, min_timeout_s)
         # Our list is the truth for seq and type: the vehicle must see 0..n-1 of this type.
         self.items: tuple[MissionItem, ...] = tuple(
             replace(item, seq=seq, mission_type=self.mission_type)
             for seq, item in enumerate(items))
         self._requested: set[int] = set()
+        self._sent_seqs: set[int] = set()  # requested, or sent ahead of a lost request
         self._last_sent_seq: int | None = None
+        # True from a timer resend of an item until the vehicle answers anything, so an
+        # INVALID_SEQUENCE can be read as the answer to that resend.
+        self._resend_pending = False
+        self._sent_ahead = 0
 
     @property
     def progress(self) -> TransferProgress:
-        """Items the vehicle has asked for (all of them once it has accepted)."""
+        """Items sent on the vehicle's request or ahead of it (all once it has accepted)."""
         total = len(self.items)
-        done = total if self._state is TransferState.DONE else len(self._requested)
+        done = total if self._state is TransferState.DONE else len(self._sent_seqs)
         return TransferProgress(done, total)
+
+    @property
+    def stats(self) -> TransferStats:
+        """Retries, messages sent, duplicates ignored and items sent ahead so far."""
+        return replace(super().stats, items_sent_ahead=self._sent_ahead)
 
     def _begin(self, now_s: float) -> list[MissionMessage]:
         return [self._count()]
@@ -371,12 +440,15 @@ class UploadTransfer(_TransferBase):
         if not 0 <= seq < len(self.items):
             self._duplicates += 1
             return []
-        if seq in self._requested:
+        fresh = seq not in self._requested
+        if not fresh:
             # A re-request: the vehicle lost our item (or we lost its first request).
             self._retries_total += 1
         self._requested.add(seq)
+        self._sent_seqs.add(seq)
         self._last_sent_seq = seq
-        self._progress_heard(now_s)
+        self._resend_pending = False
+        self._progress_heard(now_s, answers_probe=fresh)
         return [self._item(seq)]
 
     def _on_ack(self, result: MissionResult) -> list[MissionMessage]:
@@ -386,22 +458,42 @@ class UploadTransfer(_TransferBase):
             # a lost final ACCEPTED, ArduPilot answers every resend of the last item this way
             # and the upload must still end in a timeout rather than loop forever.
             self._duplicates += 1
-            return []
+            return self._step_past_lost_request()
         if result != MissionResult.ACCEPTED:
             self._fail_with_ack(result)
             return []
         last = len(self.items) - 1
-        if last >= 0 and last not in self._requested:
+        if last >= 0 and last not in self._sent_seqs:
             self._fail(MissionError(
                 MissionResult.ERROR, self.mission_type,
-                self._with_status(f"ACCEPTED before item {last} was requested")))
+                self._with_status(f"ACCEPTED before item {last} was sent")))
             return []
         self._finish()
         return []
 
+    def _step_past_lost_request(self) -> list[MissionMessage]:
+        """After our timer resend of item k is refused, send k + 1 unasked."""
+        # The vehicle expects k or later (it asked for k, or held k - 1 when we stepped to
+        # k); refusing k means it holds k and its request for k + 1 was lost. The reading
+        # needs the refusal to answer that resend, which holds while round trips stay under
+        # the resend timer; a stale one at worst sends an item the vehicle refuses, and its
+        # own 1 s re-request puts us back on the seq it wants. It never stores a wrong seq.
+        k = self._last_sent_seq
+        if not self._resend_pending or k is None:
+            return []
+        self._resend_pending = False
+        if k + 1 >= len(self.items):
+            return []  # the last item: only the final ACK can follow
+        self._last_sent_seq = k + 1
+        self._sent_seqs.add(k + 1)
+        self._sent_ahead += 1
+        self._probe_s = None  # its answer may come after the vehicle's own re-request
+        return [self._item(k + 1)]
+
     def _resend(self) -> list[MissionMessage]:
         if self._last_sent_seq is None:
             return [self._count()]
+        self._resend_pending = True
         return [self._item(self._last_sent_seq)]
 
     def _awaiting(self) -> str:
@@ -409,7 +501,7 @@ class UploadTransfer(_TransferBase):
             return "MISSION_ACK for an empty list"
         if self._last_sent_seq is None:
             return "MISSION_REQUEST for item 0"
-        if len(self._requested) == len(self.items):
+        if len(self._sent_seqs) == len(self.items):
             return "MISSION_ACK after the last item"
         return f"MISSION_REQUEST after item {self._last_sent_seq}"
 
@@ -423,8 +515,9 @@ class DownloadTransfer(_TransferBase):
     """Read a list from the vehicle (MISSION_REQUEST_LIST, request each item, ACK)."""
 
     def __init__(self, address: Address, mission_type: MissionType, *,
-                 timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = DEFAULT_RETRIES) -> None:
-        super().__init__(address, mission_type, timeout_s, retries)
+                 timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = DEFAULT_RETRIES,
+                 min_timeout_s: float | None = None) -> None:
+        super().__init__(address, mission_type, timeout_s, retries, min_timeout_s)
         self._count: int | None = None
         self._items: list[MissionItem] = []
 

@@ -43,6 +43,9 @@ _NEEDED_PARAMS: dict[int, tuple[int, ...]] = {
 _POSITIONAL = frozenset({16, 17, 18, 19, 21, 22, 31, 5001, 5002, 5003, 5004, 5100})
 _LISTS = (MissionType.MISSION, MissionType.FENCE, MissionType.RALLY)
 DEFAULT_DISCOVER_TIMEOUT_S = 5.0
+# Floor of the adaptive resend timer: well above loopback and LAN round trips with an
+# event loop's jitter, and the estimate rises on its own on a slow radio.
+DEFAULT_MIN_TIMEOUT_S = 0.05
 T = TypeVar("T")
 
 
@@ -207,7 +210,8 @@ async def _with_attempts(attempts: int, counter: list[int],
 async def _upload_vehicle(links: _Links, target: VehicleTarget, vm: VehicleMission, *,
                           progress: Callable[[str, str, int, int], None] | None,
                           timeout_s: float, download_timeout_s: float, retries: int,
-                          attempts: int, discover_timeout_s: float) -> VehicleUploadReport:
+                          attempts: int, discover_timeout_s: float,
+                          min_timeout_s: float | None) -> VehicleUploadReport:
     started = time.monotonic()
     retried = [0]
     lists = {MissionType.MISSION: vm.mission, MissionType.FENCE: vm.fence,
@@ -230,7 +234,8 @@ async def _upload_vehicle(links: _Links, target: VehicleTarget, vm: VehicleMissi
         link = await links.get(target)
         await link.wait_for_vehicle(target.sysid, discover_timeout_s)
         client = VehicleClient(link, target.sysid, timeout_s=timeout_s, retries=retries,
-                               download_timeout_s=download_timeout_s)
+                               download_timeout_s=download_timeout_s,
+                               min_timeout_s=min_timeout_s)
         c = client
         for mtype in _LISTS:
             async def up(mtype: MissionType = mtype) -> object:
@@ -256,19 +261,23 @@ async def _upload_vehicle(links: _Links, target: VehicleTarget, vm: VehicleMissi
 async def upload_plan(plan: Plan, targets: Sequence[VehicleTarget], *,
                       progress: Callable[[str, str, int, int], None] | None = None,
                       retries: int = 10, timeout_s: float = 1.0,
-                      download_timeout_s: float = 0.25, attempts: int = 2,
+                      download_timeout_s: float = 0.25,
+                      min_timeout_s: float | None = DEFAULT_MIN_TIMEOUT_S, attempts: int = 2,
                       discover_timeout_s: float = DEFAULT_DISCOVER_TIMEOUT_S,
                       connect_timeout_s: float = 5.0, altitude_frame: str = "relative",
                       system_id: int = 255, component_id: int = 190
                       ) -> list[VehicleUploadReport]:
     """Upload and verify each target's lists, all vehicles at once; one report per target.
 
-    `timeout_s` is the wait before a resend during uploads, `download_timeout_s` during
-    the verifying downloads, `retries` the resends per step without progress, `attempts`
-    how often a whole transfer is tried when it times out. ArduPilot re-requests a lost
-    item only every 1 s, so an upload step must survive several lost re-requests:
-    1.0 s x 10 retries outlasts its own 8 s give-up; downloads are paced by us alone and
-    the MAVLink spec's 250 ms item timeout keeps lost packets cheap. A vehicle
+    `timeout_s` is the longest wait before a resend during uploads, `download_timeout_s`
+    during the verifying downloads, `retries` the resends per step without progress,
+    `attempts` how often a whole transfer is tried when it times out. With
+    `min_timeout_s` the resend timer follows the measured round trip between it and those
+    ceilings (doubling while the vehicle is silent), so on a lossy link a lost packet
+    costs about a round trip instead of a timeout, and an upload sends the next item
+    itself when ArduPilot refuses a resend it already holds; None keeps fixed timers.
+    The silent-retry budget still spans seconds (0.05 s doubling to 1.0 s, 10 retries,
+    about 6.5 s), and ArduPilot re-requests every 1 s on its own. A vehicle
     that is silent, refuses or reads back different items gets ok=False and a reason.
     `progress(vehicle_id, phase, done, total)` follows every transfer.
     """
@@ -288,7 +297,8 @@ async def upload_plan(plan: Plan, targets: Sequence[VehicleTarget], *,
         return await _upload_vehicle(links, target, vm, progress=progress, timeout_s=timeout_s,
                                      download_timeout_s=download_timeout_s, retries=retries,
                                      attempts=attempts,
-                                     discover_timeout_s=discover_timeout_s)
+                                     discover_timeout_s=discover_timeout_s,
+                                     min_timeout_s=min_timeout_s)
 
     try:
         return list(await asyncio.gather(*(one(t) for t in targets)))

@@ -127,6 +127,7 @@ class VehicleClient:
     def __init__(self, link: Link, sysid: int, compid: int = 1, *,
                  timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = 10,
                  download_timeout_s: float | None = None,
+                 min_timeout_s: float | None = None,
                  command_timeout_s: float = DEFAULT_COMMAND_TIMEOUT_S,
                  command_retries: int = DEFAULT_COMMAND_RETRIES) -> None:
         self.link = link
@@ -137,6 +138,10 @@ class VehicleClient:
         # A download is paced by us alone, so a short resend timer costs nothing; an upload
         # to ArduPilot is paced by its 1 s re-requests, which a short timer cannot beat.
         self.download_timeout_s = timeout_s if download_timeout_s is None else download_timeout_s
+        # Given, uploads and downloads resend after a round-trip estimate between this and
+        # their timeout (see mavlink_bridge.transfer), so a lost packet costs a round trip
+        # or two rather than a whole timeout.
+        self.min_timeout_s = min_timeout_s
         # Resends and re-requests over every transfer this client ran, failed ones included.
         self.retries_total = 0
         self.command_timeout_s = command_timeout_s
@@ -209,9 +214,13 @@ class VehicleClient:
                      progress: Callable[[int, int], None] | None = None) -> TransferStats:
         """Upload a list (seq rewritten 0..n-1); raises MissionError; returns the counters."""
         t = UploadTransfer(self.address, mission_type, items, timeout_s=self.timeout_s,
-                           retries=self.retries)
+                           retries=self.retries,
+                           min_timeout_s=self._min_timeout(self.timeout_s))
         await self._run(t, progress)
         return t.stats
+
+    def _min_timeout(self, timeout_s: float) -> float | None:
+        return None if self.min_timeout_s is None else min(self.min_timeout_s, timeout_s)
 
     async def _run(self, t: UploadTransfer | DownloadTransfer | ClearTransfer
                    | SetCurrentTransfer, progress: Callable[[int, int], None] | None) -> None:
@@ -232,7 +241,8 @@ class VehicleClient:
                                   ) -> tuple[tuple[MissionItem, ...], TransferStats]:
         """Download a list and the transfer's counters; raises MissionError."""
         t = DownloadTransfer(self.address, mission_type, timeout_s=self.download_timeout_s,
-                             retries=self.retries)
+                             retries=self.retries,
+                             min_timeout_s=self._min_timeout(self.download_timeout_s))
         await self._run(t, progress)
         return t.items, t.stats
 

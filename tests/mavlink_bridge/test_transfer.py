@@ -737,3 +737,126 @@ def test_late_invalid_sequence_does_not_end_a_download_or_a_clear() -> None:
     assert clear.state is TransferState.IN_PROGRESS
     clear.on_message(ack(MissionResult.ACCEPTED), 0.2)
     assert clear.state is TransferState.DONE
+
+
+# ---------------------------------------------------------------- lossy-link speed-ups
+
+
+def test_refused_resend_sends_the_next_item_unasked() -> None:
+    up = UploadTransfer(US, MissionType.MISSION, make_items(3))
+    up.start(0.0)
+    sent_item(up.on_message(request(0), 0.1))
+    assert sent_item(up.on_message(request(1), 0.2)).seq == 1
+    # The vehicle's request for item 2 was lost: our timer resends item 1 ...
+    assert sent_item(up.on_tick(1.7)).seq == 1
+    # ... which the vehicle already holds, so it refuses it; item 2 goes out at once.
+    assert sent_item(up.on_message(ack(MissionResult.INVALID_SEQUENCE), 1.71)).seq == 2
+    assert up.progress == TransferProgress(3, 3)
+    # A second refusal (a duplicate) does not step again.
+    assert up.on_message(ack(MissionResult.INVALID_SEQUENCE), 1.72) == []
+    up.on_message(ack(MissionResult.ACCEPTED), 1.8)
+    assert up.state is TransferState.DONE
+    assert up.stats == TransferStats(retries=1, messages_sent=5, duplicates_ignored=2,
+                                     items_sent_ahead=1)
+
+
+def test_refusal_without_a_pending_resend_sends_nothing() -> None:
+    up = UploadTransfer(US, MissionType.MISSION, make_items(3))
+    up.start(0.0)
+    sent_item(up.on_message(request(0), 0.1))
+    sent_item(up.on_tick(1.6))  # resend of item 0 ...
+    sent_item(up.on_message(request(1), 1.61))  # ... answered by a request: not pending
+    assert up.on_message(ack(MissionResult.INVALID_SEQUENCE), 1.62) == []
+    assert up.stats.items_sent_ahead == 0
+
+
+def test_adaptive_timer_follows_the_round_trip_then_backs_off() -> None:
+    up = UploadTransfer(US, MissionType.MISSION, make_items(3), timeout_s=1.0,
+                        min_timeout_s=0.05)
+    up.start(0.0)
+    assert up.next_deadline_s == 1.0  # nothing measured yet: the ceiling
+    sent_item(up.on_message(request(0), 0.01))
+    # One 10 ms sample: 10 ms + 4 x 5 ms = 30 ms, raised to the 50 ms floor.
+    assert up.resend_timeout_s == pytest.approx(0.05)
+    assert up.next_deadline_s == pytest.approx(0.06)
+    # Two quick resends at the estimate, then doubling.
+    deadlines = []
+    for _ in range(4):
+        t = up.next_deadline_s
+        assert t is not None
+        assert sent_item(up.on_tick(t)).seq == 0
+        deadlines.append(up.next_deadline_s - t)
+    assert deadlines == pytest.approx([0.05, 0.05, 0.1, 0.2])
+    # The vehicle answers (no sample after resends): the back-off ends with the silence.
+    sent_item(up.on_message(request(1), 0.5))
+    assert up.resend_timeout_s == pytest.approx(0.05)
+    assert up.stats.retries == 4
+
+
+def test_adaptive_timer_is_capped_by_timeout_and_budget_still_ends_in_timeout() -> None:
+    up = UploadTransfer(US, MissionType.MISSION, make_items(2), timeout_s=0.4, retries=6,
+                        min_timeout_s=0.05)
+    up.start(0.0)
+    up.on_message(request(0), 0.01)
+    waits = []
+    while not up.done:
+        t = up.next_deadline_s
+        assert t is not None
+        up.on_tick(t)
+        if up.next_deadline_s is not None:
+            waits.append(round(up.next_deadline_s - t, 6))
+    assert waits == pytest.approx([0.05, 0.05, 0.1, 0.2, 0.4, 0.4])
+    assert isinstance(up.error, MissionTimeout)
+
+
+def test_constructor_rejects_a_floor_above_the_ceiling() -> None:
+    with pytest.raises(ValueError, match="min_timeout_s"):
+        UploadTransfer(US, MissionType.MISSION, [], timeout_s=0.2, min_timeout_s=0.3)
+    with pytest.raises(ValueError, match="min_timeout_s"):
+        DownloadTransfer(US, MissionType.MISSION, min_timeout_s=0.0)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_lossy_round_trip_is_faster_with_adaptive_timer_and_stepping(seed: int) -> None:
+    items = make_items(200)
+
+    def ticks(min_timeout_s: float | None) -> tuple[int, int, UploadTransfer]:
+        link = lossy_link(seed, drop=0.2, duplicate=0.0, reorder=0.0)
+        up = UploadTransfer(US, MissionType.MISSION, items, timeout_s=1.0, retries=10,
+                            min_timeout_s=min_timeout_s)
+        up_ticks = link.run(up, max_ticks=20000)
+        down = DownloadTransfer(US, MissionType.MISSION, timeout_s=0.25, retries=10,
+                                min_timeout_s=min_timeout_s)
+        down_ticks = link.run(down, max_ticks=20000)
+        assert up.state is TransferState.DONE and down.state is TransferState.DONE
+        assert down.items == up.items == tuple(link.vehicle.lists[MissionType.MISSION])
+        return up_ticks, down_ticks, up
+
+    fixed_up, _, _ = ticks(None)
+    fast_up, _, up = ticks(0.05)
+    assert up.stats.items_sent_ahead > 0
+    # Counted in simulated ticks of 50 ms, not wall time. This channel's 10-160 ms round
+    # trips leave a download little to gain; an upload saves the vehicle's 1 s re-requests.
+    assert fast_up * 3 < fixed_up * 2
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(seed=st.integers(min_value=0, max_value=2**32 - 1),
+       n_items=st.integers(min_value=0, max_value=12),
+       mission_type=st.sampled_from(list(MissionType)),
+       drop=st.floats(min_value=0.0, max_value=0.35))
+def test_adaptive_lossy_round_trip_never_corrupts_and_always_ends(
+        seed: int, n_items: int, mission_type: MissionType, drop: float) -> None:
+    # Duplicates and reordering make stale refusals: stepping ahead must stay harmless.
+    link = lossy_link(seed, drop=drop, duplicate=0.15, reorder=0.15)
+    up = UploadTransfer(US, mission_type, make_items(n_items, mission_type),
+                        min_timeout_s=0.05)
+    link.run(up, max_ticks=3000)
+    assert_ended_honestly(up)
+    if up.state is TransferState.DONE:
+        assert link.vehicle.lists[mission_type] == list(up.items)
+    down = DownloadTransfer(US, mission_type, min_timeout_s=0.05)
+    link.run(down, max_ticks=3000)
+    assert_ended_honestly(down)
+    if down.state is TransferState.DONE:
+        assert down.items == tuple(link.vehicle.lists[mission_type])

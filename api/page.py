@@ -397,6 +397,15 @@ async function planArea() {
     await refresh();
     $("plan-select").value = String(acc.id);
     await selectPlan(acc.id);
+    // A quick plan can be finished before the page looks; otherwise followPlanning reports.
+    const rec = S.plans.find((p) => p.id === acc.id);
+    if (rec && rec.status === "done") {
+      $("plan-result").className = "result ok";
+      $("plan-result").textContent = `plan #${acc.id} done`;
+    } else if (rec && rec.status === "failed") {
+      $("plan-result").className = "result bad";
+      $("plan-result").textContent = `plan #${acc.id} failed: ${rec.error || "unknown error"}`;
+    }
   } catch (e) {
     $("plan-result").className = "result bad";
       $("plan-result").textContent = "Plan failed: " + e.message;
@@ -510,8 +519,7 @@ function toLocal(latDeg, lonDeg) {
 function onTelemetry(st) {
   if (!S.plan) return;
   gcsPage.telemetryEvents++;
-  const key = st.plan_vehicle || ("vehicle " + st.vehicle_id);
-  const prev = S.tele[key];
+  const key = String(st.vehicle_id);
   S.tele[key] = st;
   if (st.lat_deg == null || st.lon_deg == null) { scheduleDraw(); renderProgress(); return; }
   const [x, y] = toLocal(st.lat_deg, st.lon_deg);
@@ -519,9 +527,22 @@ function onTelemetry(st) {
   const trail = S.trails[key] || (S.trails[key] = []);
   const last = trail[trail.length - 1];
   if (!last || Math.hypot(last[0] - x, last[1] - y) > 1) trail.push([x, y]);
-  // Only a flying vehicle's sensor surveys; one on the ground at the base covers nothing.
-  if (st.armed !== false && (st.alt_rel_m == null || st.alt_rel_m > 1)) markCovered(x, y);
+  // Only a vehicle flying this plan surveys it, and only in the air, not parked at the base.
+  const flying = st.armed !== false && (st.alt_rel_m == null || st.alt_rel_m > 1);
+  if (flying && planNameOf(st) !== null) markCovered(x, y);
   renderProgress(); scheduleDraw();
+}
+// Which of this plan's vehicles a registered vehicle flies: the service's progress says for
+// this plan; without it, the plan vehicle the telemetry names (from the latest upload).
+function planNameOf(st) {
+  if (S.progress && S.progress.vehicles) {
+    for (const [name, p] of Object.entries(S.progress.vehicles)) {
+      if (p.vehicle_id === st.vehicle_id) return name;
+    }
+    return null;
+  }
+  const name = st.plan_vehicle;
+  return name && S.plan.vehicles.some((v) => v.id === name) ? name : null;
 }
 function markCovered(x, y) {
   const {rows, cols, cell_size_m: cell} = S.plan.area, r2 = S.plan.constraints.sensor_radius_m;
@@ -580,7 +601,8 @@ function renderProgress() {
   const pv = (S.progress && S.progress.vehicles) || {};
   const cells = [];
   S.plan.vehicles.forEach((v, k) => {
-    const t = S.tele[v.id] || {}, p = pv[v.id] || {};
+    const t = Object.values(S.tele).find((s) => planNameOf(s) === v.id) || {};
+    const p = pv[v.id] || {};
     const reached = p.items_reached ?? t.items_reached, total = p.mission_total ?? t.mission_total;
     const tr = tb.insertRow();
     tr.insertCell().innerHTML = `<span class="sw" style="background:${colourOf(k)}"></span>${v.id}`;
@@ -688,15 +710,19 @@ function draw() {
   gcsPage.drawnPaths = drawn;
   // Flown trails and live vehicle markers.
   const index = Object.fromEntries(S.plan.vehicles.map((v, i) => [v.id, i]));
+  const colourFor = (t) => {
+    const name = t ? planNameOf(t) : null;
+    return name !== null && name in index ? colourOf(index[name]) : "#94a3b8";
+  };
   for (const [key, trail] of Object.entries(S.trails)) {
     if (trail.length < 2) continue;
-    const col = key in index ? colourOf(index[key]) : "#94a3b8";
-    g.strokeStyle = col; g.globalAlpha = 0.35; g.lineWidth = 7; tracePath(g, trail, X, Y);
+    const col = colourFor(S.tele[key]);
+    g.strokeStyle = col; g.globalAlpha = 0.6; g.lineWidth = 5; tracePath(g, trail, X, Y);
       g.stroke(); g.globalAlpha = 1;
   }
-  for (const [key, t] of Object.entries(S.tele)) {
+  for (const t of Object.values(S.tele)) {
     if (t.x_m == null) continue;
-    const col = key in index ? colourOf(index[key]) : "#94a3b8";
+    const col = colourFor(t), name = planNameOf(t) ?? `vehicle ${t.vehicle_id}`;
     const hd = (t.heading_deg || 0) * Math.PI / 180, px = X(t.x_m), py = Y(t.y_m);
     g.save(); g.translate(px, py); g.rotate(hd);
     g.beginPath(); g.moveTo(0, -11); g.lineTo(7, 8); g.lineTo(0, 4); g.lineTo(-7, 8); g.closePath();
@@ -704,7 +730,7 @@ function draw() {
       g.restore();
     g.font = "bold 11px system-ui"; g.textAlign = "left"; g.lineWidth = 3;
       g.strokeStyle = "#0b1015";
-    const label = `${key}${t.alt_rel_m != null ? " " + t.alt_rel_m.toFixed(0) + " m" : ""}`;
+    const label = `${name}${t.alt_rel_m != null ? " " + t.alt_rel_m.toFixed(0) + " m" : ""}`;
     g.strokeText(label, px + 10, py - 8); g.fillStyle = col; g.fillText(label, px + 10, py - 8);
   }
 }

@@ -23,6 +23,9 @@ from playwright.sync_api import Browser, Page, sync_playwright
 
 from api.app import create_app
 from api.settings import Settings
+from mavlink_bridge.convert import local_to_geodetic
+from planner.area_doc import area_from_doc
+from sitl_mock.fleet import Fleet
 from tests.api.api_support import AUTH, SERVER_START_TIMEOUT_S, TOKEN, small_area, wait_plan_sync
 
 pytestmark = pytest.mark.socket
@@ -362,5 +365,77 @@ def test_missing_and_refusing_routes_are_shown(browser: Browser, db_url: str) ->
                 "vehicles assigned")
             # The map still shows the plan.
             assert page.evaluate(COUNT_COLOUR_JS, COLOURS[0]) > 100
+        only_loopback(requests)
+        assert errors == []
+
+
+@contextlib.contextmanager
+def mock_fleet(vehicles: int, time_scale: float,
+               home: tuple[float, float, float]) -> Iterator[tuple[str, ...]]:
+    """Mock copters on their own event loop in a thread; their URLs; always stopped."""
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    fleet = Fleet(vehicles, 0, time_scale=time_scale, home=home)
+    try:
+        asyncio.run_coroutine_threadsafe(fleet.start(), loop).result(timeout=10)
+        yield fleet.urls
+    finally:
+        with contextlib.suppress(Exception):
+            asyncio.run_coroutine_threadsafe(fleet.stop(), loop).result(timeout=10)
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(timeout=10)
+        loop.close()
+        assert not thread.is_alive(), "the vehicle loop did not stop"
+
+
+def test_plan_upload_start_and_watch_a_flight_from_the_page(browser: Browser,
+                                                            db_url: str) -> None:
+    doc = small_area()
+    area, _ = area_from_doc(doc)
+    bx, by = area.base_station_m
+    lat, lon = local_to_geodetic(bx, by, area.origin)
+    home = (float(lat), float(lon), area.origin.alt_amsl_m + float(area.terrain.height_at(bx, by)))
+    with mock_fleet(2, 20.0, home) as urls, serving(db_url) as base, \
+            httpx.Client(base_url=base, headers=AUTH, timeout=30) as c:
+        for k, url in enumerate(urls, start=1):
+            assert c.post("/vehicles", json={"name": f"mock-{k}", "url": url,
+                                             "sysid": k}).status_code == 201
+        area_id = c.post("/areas", json=doc).json()["id"]
+        with open_page(browser, base) as (page, requests, errors):
+            connect(page)
+            page.wait_for_function("() => document.getElementById('conn').textContent "
+                                   "=== 'connected'")
+            assert page.inner_text("#fleet-note") == "fleet: 2 registered"
+            page.select_option("#area-select", str(area_id))
+            page.select_option("#planner-select", "lawnmower")
+            with page.expect_request(lambda r: r.method == "POST"
+                                     and urlsplit(r.url).path == "/plans") as posted:
+                page.click("#plan-btn")
+            assert json.loads(posted.value.post_data or "") == {
+                "area_id": area_id, "planner": "lawnmower", "vehicle_ids": [1, 2]}
+            page.wait_for_function("() => window.gcsPage.drawnPaths === 2")
+            plan_id = page.evaluate("() => window.gcsPage.planId")
+            missions = c.get(f"/plans/{plan_id}/missions").json()
+            page.click("#upload-btn")
+            page.wait_for_function("() => /^Upload (done|failed)/.test("
+                                   "document.getElementById('upload-result').textContent)")
+            assert page.inner_text("#upload-result").splitlines() == ["Upload done"] + [
+                f"uav{k} → vehicle {k}: ok {len(m['mission'])} items"
+                for k, m in enumerate(missions, start=1)]
+            page.click("#start-btn")
+            page.wait_for_function("() => /^Start (done|failed)/.test("
+                                   "document.getElementById('start-result').textContent)")
+            assert page.inner_text("#start-result").splitlines() == [
+                "Start done", "vehicle 1: ok", "vehicle 2: ok"]
+            page.wait_for_function("() => window.gcsPage.markers === 2")
+            page.wait_for_function("() => document.getElementById('status').textContent"
+                                   ".includes('service: 100.0 % covered')")
+            page.wait_for_function("() => document.querySelectorAll('#progress tbody tr')"
+                                   ".length === 2 && [...document.querySelectorAll("
+                                   "'#progress tbody tr')].every((r) => r.textContent"
+                                   ".endsWith('✓'))")
+            assert page.evaluate("() => window.gcsPage.coveredCells") > 0
+            page.screenshot(path=str(ARTIFACTS / "page-flown.png"))
         only_loopback(requests)
         assert errors == []

@@ -177,7 +177,7 @@ async def _plan(client: httpx.AsyncClient, body: dict[str, Any], out: TextIO) ->
                       f"{'verified' if p['verified'] else 'NOT verified'}")
             return plan_id
         if pct // 25 != shown // 25:
-            _say(out, f"planning {pct:3d} % {p['progress_label']}")
+            _say(out, f"planning {pct:3d} % {p['progress_label']}".rstrip())
             shown = pct
         if time.monotonic() - started > PLAN_TIMEOUT_S:
             raise DemoError(f"plan {plan_id} still {p['status']} after {PLAN_TIMEOUT_S:.0f} s")

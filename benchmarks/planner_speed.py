@@ -26,14 +26,7 @@ def first_sortie_problem() -> SortieProblem:
     s = scenario("paper-20x20")
     setup = agent_setups(s.area, s.vehicles, PlannerSettings(), seed=1)[0]
     agent = PlannerAgent(setup)
-    remaining = agent.own & (agent.values > 0)
-    return SortieProblem(
-        area=s.area, lattice=setup.lattice, settings=setup.settings,
-        start_m=np.array([*setup.pad_m, setup.altitude_m]), start_time_s=0.0, heading_in=None,
-        cell_values=np.where(agent.own, agent.values, 0.0), cell_risk=setup.cell_risk,
-        outside_range=agent.outside_range, zone_raster=setup.zone_raster,
-        zone_raster_m=setup.zone_raster_m, others=[], altitude_m=setup.altitude_m, snap=True,
-        node_value=agent._node_gain(remaining))
+    return agent.sortie_problem(agent.remaining_node_gain(), snap=True)
 
 
 def throughput(problem: SortieProblem, particles: int = 64,

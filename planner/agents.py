@@ -210,14 +210,7 @@ class PlannerAgent:
             node_gain = self._node_gain(self.own & (self.values > 0))
             if not (self.own & (self.values > 0)).any():
                 return self._broadcast(cells_transit)
-        problem = SortieProblem(
-            area=a, lattice=self.setup.lattice, settings=self.setup.settings,
-            start_m=self.position_m.copy(), start_time_s=self._time_now_s(),
-            heading_in=self._heading(), cell_values=np.where(self.own, self.values, 0.0),
-            cell_risk=self.setup.cell_risk, outside_range=self.outside_range,
-            zone_raster=self.setup.zone_raster, zone_raster_m=self.setup.zone_raster_m,
-            others=list(self.others.values()), altitude_m=self.setup.altitude_m, snap=snap,
-            node_value=node_gain)
+        problem = self.sortie_problem(node_gain, snap)
         seeds = self._seeds(problem, node_gain, snap)
         result = solve_sortie(problem, seeds, self.rng)
         self.evaluations += result.evaluations
@@ -235,6 +228,22 @@ class PlannerAgent:
             waypoints = self._route(remaining_xy[int(np.argmin(d))])
         cells = self._append(self._zone_safe(waypoints))
         return self._broadcast(np.concatenate([cells_transit, cells]))
+
+    def sortie_problem(self, node_gain: np.ndarray, snap: bool) -> SortieProblem:
+        """The PSO problem of a sortie starting where the plan so far ends."""
+        s = self.setup
+        return SortieProblem(
+            area=s.area, lattice=s.lattice, settings=s.settings,
+            start_m=self.position_m.copy(), start_time_s=self._time_now_s(),
+            heading_in=self._heading(), cell_values=np.where(self.own, self.values, 0.0),
+            cell_risk=s.cell_risk, outside_range=self.outside_range,
+            zone_raster=s.zone_raster, zone_raster_m=s.zone_raster_m,
+            others=list(self.others.values()), altitude_m=s.altitude_m, snap=snap,
+            node_value=node_gain)
+
+    def remaining_node_gain(self) -> np.ndarray:
+        """Remaining own value per lattice node, as the next sortie would see it."""
+        return self._node_gain(self.own & (self.values > 0))
 
     def _zone_safe(self, waypoints: np.ndarray) -> np.ndarray:
         """Replace any leg that would cut a zone by a route around it."""

@@ -74,19 +74,12 @@ def test_sortie_pso_beats_random_candidates() -> None:
     """The swarm's first sortie is at least as fit as the best of 200 random candidates."""
     from planner.agents import PlannerAgent
     from planner.pso_planner import agent_setups
-    from planner.sortie import SortieProblem, solve_sortie
+    from planner.sortie import solve_sortie
 
     s = scenario("paper-20x20")
     setup = agent_setups(s.area, s.vehicles, FAST, seed=1)[0]
     agent = PlannerAgent(setup)
-    remaining = agent.own & (agent.values > 0)
-    problem = SortieProblem(
-        area=s.area, lattice=setup.lattice, settings=setup.settings,
-        start_m=np.array([*setup.pad_m, setup.altitude_m]), start_time_s=0.0, heading_in=None,
-        cell_values=np.where(agent.own, agent.values, 0.0), cell_risk=setup.cell_risk,
-        outside_range=agent.outside_range, zone_raster=setup.zone_raster,
-        zone_raster_m=setup.zone_raster_m, others=[], altitude_m=setup.altitude_m, snap=True,
-        node_value=agent._node_gain(remaining))
+    problem = agent.sortie_problem(agent.remaining_node_gain(), snap=True)
     rng = np.random.default_rng(7)
     span = problem.upper - problem.lower
     random_positions = problem.lower + rng.random((200, problem.lower.size)) * span

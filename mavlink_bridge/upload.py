@@ -308,13 +308,20 @@ async def upload_plan(plan: Plan, targets: Sequence[VehicleTarget], *,
 
 async def start_missions(targets: Sequence[VehicleTarget], *,
                          discover_timeout_s: float = DEFAULT_DISCOVER_TIMEOUT_S,
-                         command_timeout_s: float = 1.0, command_retries: int = 3,
+                         command_timeout_s: float = 1.0, command_retries: int = 5,
                          connect_timeout_s: float = 5.0, system_id: int = 255,
                          component_id: int = 190) -> list[VehicleStartReport]:
     """Arm each vehicle, switch it to AUTO and send MISSION_START, all at once.
 
     ArduCopter refuses to arm in AUTO by default, so it is armed in GUIDED first; PX4 arms
     in any mode. A refusal or silence gives ok=False with the reason.
+
+    Each step is idempotent and judged by the vehicle's telemetry as well as its ACK: a
+    step the HEARTBEAT (or MISSION_CURRENT) already shows is skipped, and one whose ACKs
+    were all lost counts as done once telemetry shows it. With 20 % loss both ways a
+    command and its ACK both get through only 64 % of the time, so 1 + 3 tries failed
+    1.7 % of the time per command, about one start in four over 4 vehicles x 4 commands;
+    5 retries and the telemetry check make that negligible.
     """
     links = _Links(system_id, component_id, connect_timeout_s)
 
@@ -326,9 +333,13 @@ async def start_missions(targets: Sequence[VehicleTarget], *,
             await link.wait_for_vehicle(target.sysid, discover_timeout_s)
             client = VehicleClient(link, target.sysid, command_timeout_s=command_timeout_s,
                                    command_retries=command_retries)
-            if await client.autopilot(discover_timeout_s) != MAV_AUTOPILOT_PX4:
-                await client.set_mode("GUIDED")
-            await client.arm()
+            px4 = await client.autopilot(discover_timeout_s) == MAV_AUTOPILOT_PX4
+            if client.state.armed is not True:
+                # Only on the ground: switching an armed (perhaps flying) vehicle to GUIDED
+                # would interrupt what it is doing.
+                if not px4:
+                    await client.set_mode("GUIDED")
+                await client.arm()
             await client.set_mode("AUTO")
             await client.start_mission()
             return VehicleStartReport(target.vehicle_id, target.url, target.sysid, True,

@@ -51,6 +51,13 @@ _CUSTOM_MODE_ENABLED = 1.0
 FORCE_DISARM_MAGIC = 21196.0
 DEFAULT_COMMAND_TIMEOUT_S = 1.0
 DEFAULT_COMMAND_RETRIES = 3
+# A HEARTBEAT comes every second; one older than this says nothing about now.
+HEARTBEAT_FRESH_S = 1.5
+# How long to wait for telemetry to confirm a command whose every ACK was lost: over two
+# heartbeat periods, so one lost HEARTBEAT on a lossy link does not decide it.
+STATE_CONFIRM_TIMEOUT_S = 2.5
+# MISSION_STATE_ACTIVE of MISSION_CURRENT.mission_state.
+MISSION_STATE_ACTIVE = 3
 
 # ArduCopter's mode numbers (ArduCopter/mode.h).
 ARDUCOPTER_MODES: dict[str, int] = {
@@ -146,8 +153,11 @@ class VehicleClient:
         self.retries_total = 0
         self.command_timeout_s = command_timeout_s
         self.command_retries = command_retries
-        self._heartbeat: Heartbeat | None = None
-        self._heartbeat_s: float | None = None
+        # The link keeps each system's last HEARTBEAT, so a client made after discovery
+        # knows the mode and arming state at once instead of a second later.
+        heard = link.heard.get((sysid, compid))
+        self._heartbeat: Heartbeat | None = None if heard is None else heard.heartbeat
+        self._heartbeat_s: float | None = None if heard is None else heard.heard_s
         self._position: GlobalPositionInt | None = None
         self._battery_pct: int | None = None
         self._battery_v: float | None = None
@@ -291,9 +301,38 @@ class VehicleClient:
         finally:
             sub.close()
 
+    async def _command_idempotent(self, command: int, *params: float,
+                                  done: Callable[[VehicleStateSnapshot], bool]) -> None:
+        """Send a command whose effect the vehicle's own telemetry shows; done when it does.
+
+        Already true on a fresh HEARTBEAT: nothing is sent. No ACK through every retry: on a
+        lossy link the ACK is as likely lost as the command, so the next HEARTBEAT (or
+        MISSION_CURRENT) settles it; only if it still shows nothing is it a CommandTimeout.
+        """
+        if self._fresh() and done(self.state):
+            return
+        try:
+            await self.command(command, *params)
+        except CommandTimeout:
+            if self._heartbeat is None:
+                raise  # never heard: there is no telemetry to settle it by
+            try:
+                await self.wait_for(lambda s: self._fresh() and done(s),
+                                    STATE_CONFIRM_TIMEOUT_S)
+            except LinkTimeout:
+                raise CommandTimeout(command, None,
+                                     f"no COMMAND_ACK from sysid {self.sysid} after "
+                                     f"{self.command_retries} retries, and its telemetry "
+                                     f"does not show the change") from None
+
+    def _fresh(self) -> bool:
+        age = self.state.heartbeat_age_s
+        return age is not None and age <= HEARTBEAT_FRESH_S
+
     async def arm(self) -> None:
-        """Arm the motors."""
-        await self.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        """Arm the motors; done at once if the HEARTBEAT already shows them armed."""
+        await self._command_idempotent(MAV_CMD_COMPONENT_ARM_DISARM, 1.0,
+                                       done=lambda s: s.armed is True)
 
     async def disarm(self, *, force: bool = False) -> None:
         """Disarm (`force` also in flight, ArduPilot's magic number)."""
@@ -320,16 +359,31 @@ class VehicleClient:
                 raise ValueError(f"unknown PX4 mode {name!r}; known: {', '.join(PX4_MODES)}")
             main, sub = PX4_MODES[key]
             # PX4 reads DO_SET_MODE as param2 = main mode, param3 = sub mode.
-            await self.command(MAV_CMD_DO_SET_MODE, _CUSTOM_MODE_ENABLED, main, sub)
+            await self._command_idempotent(MAV_CMD_DO_SET_MODE, _CUSTOM_MODE_ENABLED, main,
+                                           sub, done=lambda s: s.mode == key)
             return
         if key not in ARDUCOPTER_MODES:
             raise ValueError(f"unknown ArduCopter mode {name!r}; "
                              f"known: {', '.join(ARDUCOPTER_MODES)}")
-        await self.command(MAV_CMD_DO_SET_MODE, _CUSTOM_MODE_ENABLED, ARDUCOPTER_MODES[key])
+        await self._command_idempotent(MAV_CMD_DO_SET_MODE, _CUSTOM_MODE_ENABLED,
+                                       ARDUCOPTER_MODES[key], done=lambda s: s.mode == key)
 
     async def start_mission(self, first_seq: int = 0, last_seq: int = 0) -> None:
-        """MAV_CMD_MISSION_START: take off and fly the mission (arm first)."""
-        await self.command(MAV_CMD_MISSION_START, float(first_seq), float(last_seq))
+        """MAV_CMD_MISSION_START: take off and fly the mission (arm first).
+
+        A lost ACK is settled by MISSION_CURRENT: mission_state ACTIVE means it started.
+        An armed vehicle not yet heard on MISSION_CURRENT gets a moment to report first, so
+        a mission already running is not restarted from its current item.
+        """
+        if self.state.armed is True and self.state.mission_state is None:
+            try:
+                await self.wait_for(lambda s: s.mission_state is not None,
+                                    STATE_CONFIRM_TIMEOUT_S)
+            except LinkTimeout:
+                pass  # nothing streamed: decide by the command's ACK alone
+        await self._command_idempotent(
+            MAV_CMD_MISSION_START, float(first_seq), float(last_seq),
+            done=lambda s: s.armed is True and s.mission_state == MISSION_STATE_ACTIVE)
 
     async def return_to_launch(self) -> None:
         """MAV_CMD_NAV_RETURN_TO_LAUNCH."""

@@ -526,3 +526,37 @@ def test_cli_uploads_to_the_mock_and_prints_the_table(tmp_path: Any) -> None:
         loop.call_soon_threadsafe(loop.stop)
         thread.join(5.0)
         loop.close()
+
+
+@pytest.mark.socket
+@pytest.mark.parametrize("seed", [11])
+def test_start_missions_under_twenty_percent_loss_starts_every_vehicle(seed: int) -> None:
+    plan = Plan.from_json(plan_doc(4, 3, zones=False))
+
+    async def scenario() -> None:
+        async with Fleet(4, 0, faults=Faults(loss=0.2, seed=seed)) as fleet:
+            targets = [VehicleTarget(f"uav{k}", fleet.urls[k - 1], k) for k in range(1, 5)]
+            reports = await upload_plan(plan, targets, discover_timeout_s=6.0)
+            assert [r.ok for r in reports] == [True] * 4, reports
+            started = await start_missions(targets, discover_timeout_s=6.0)
+            assert [s.ok for s in started] == [True] * 4, started
+            for k in range(1, 5):
+                state = fleet.state(k)
+                assert state.armed and state.mode == "AUTO" and state.mission_state == 3
+    run(scenario(), timeout_s=60.0)
+
+
+@pytest.mark.socket
+def test_commands_already_in_effect_are_not_sent_again() -> None:
+    plan = Plan.from_json(plan_doc(1, 3, zones=False))
+
+    async def scenario() -> None:
+        async with Fleet(1, 0) as fleet:
+            target = VehicleTarget("uav1", fleet.urls[0], 1)
+            assert [r.ok for r in await upload_plan(plan, [target])] == [True]
+            assert [s.ok for s in await start_missions([target])] == [True]
+            before = dict(fleet.endpoint(1).received)
+            # Armed, in AUTO, mission active: a second start changes nothing on the wire.
+            assert [s.ok for s in await start_missions([target])] == [True]
+            assert fleet.endpoint(1).received.get("COMMAND_LONG") == before["COMMAND_LONG"]
+    run(scenario())

@@ -23,6 +23,7 @@ from api.telemetry import TelemetryHub
 from planner.area import AreaError
 
 log = logging.getLogger(__name__)
+MAX_STORED_INT = 2**63 - 1
 
 
 def create_app(settings: Settings, *, announce: TextIO | None = None,
@@ -89,6 +90,13 @@ def _add_error_handlers(app: FastAPI) -> None:
         errors = [{"loc": list(e.get("loc", ())), "msg": e.get("msg", ""),
                    "type": e.get("type", "")} for e in exc.errors()]
         return JSONResponse({"detail": errors}, status.HTTP_422_UNPROCESSABLE_CONTENT)
+
+    @app.exception_handler(OverflowError)
+    async def number_too_large(_request: Request, _exc: OverflowError) -> JSONResponse:
+        # SQLite integers are 64-bit: an id or count beyond that matches nothing storable.
+        return JSONResponse({"detail": f"a number in the request is out of range (ids and "
+                                       f"counts are at most {MAX_STORED_INT})"},
+                            status.HTTP_422_UNPROCESSABLE_CONTENT)
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 import math
+import threading
 from typing import Any
 
 import numpy as np
@@ -248,11 +249,30 @@ def create_plan(session: Session, body: PlanCreate) -> PlanRecord:
     return record
 
 
+# Metrics of done plans by id: a plan.json never changes once written, and parsing all of
+# it (terrain grid included) on every status read would dominate GET /plans/{id}.
+_METRICS_CACHE_SIZE = 1024
+_metrics_cache: dict[tuple[int, int], dict[str, Any] | None] = {}
+_metrics_lock = threading.Lock()
+
+
+def _metrics_of(plan: PlanRecord) -> dict[str, Any] | None:
+    assert plan.plan_json is not None
+    key = (plan.id, hash(plan.plan_json))
+    with _metrics_lock:
+        if key in _metrics_cache:
+            return _metrics_cache[key]
+    metrics = json.loads(plan.plan_json).get("metrics")
+    with _metrics_lock:
+        if len(_metrics_cache) >= _METRICS_CACHE_SIZE:
+            _metrics_cache.clear()
+        _metrics_cache[key] = metrics
+    return metrics
+
+
 def plan_public(plan: PlanRecord) -> PlanPublic:
     """The API shape of a plan job."""
-    metrics = None
-    if plan.plan_json is not None:
-        metrics = json.loads(plan.plan_json).get("metrics")
+    metrics = None if plan.plan_json is None else _metrics_of(plan)
     verified = None if plan.verification is None else bool(plan.verification.get("ok"))
     return PlanPublic(
         id=plan.id, area_id=plan.area_id, status=plan.status, progress=plan.progress,

@@ -116,7 +116,10 @@ def wait_plan_sync(client: httpx.Client, plan_id: int,
 @contextlib.contextmanager
 def live_server(settings: Settings, hub_factory: Any = offline_hub) -> Iterator[str]:
     """A uvicorn server on a free loopback port in a thread, stopped on exit even on failure."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    # IPPROTO_TCP named explicitly: asyncio sets TCP_NODELAY on accepted connections only
+    # when the listener says so, and without it each keep-alive reply waits ~40 ms for the
+    # client's delayed ACK.
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]

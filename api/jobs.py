@@ -15,7 +15,7 @@ import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
-from sqlalchemy import Engine
+from sqlalchemy import Engine, case, update
 from sqlalchemy.orm import Session
 
 from api.db import STOPPED_WHILE_PLANNING, PlanRecord, utc_now
@@ -141,16 +141,20 @@ class JobRunner:
                 log.exception("could not record the progress of plan %s", plan_id)
 
     def _store_progress(self, plan_id: int, fraction: float, label: str) -> None:
+        # Conditional updates, not read-modify-write: the result of a plan may be stored by
+        # another thread between a read and a write here, and a late progress report must
+        # never move a finished plan back to running.
+        unfinished = PlanRecord.status.in_(("queued", "running"))
         with Session(self.engine) as session, session.begin():
-            plan = session.get(PlanRecord, plan_id)
-            # A late report never moves a finished plan back to running.
-            if plan is None or plan.status not in ("queued", "running"):
-                return
-            if plan.status == "queued":
-                plan.status = "running"
-                plan.started_at = utc_now()
-            plan.progress = max(plan.progress, float(fraction))
-            plan.progress_label = label[:200]
+            session.execute(update(PlanRecord)
+                            .where(PlanRecord.id == plan_id, PlanRecord.status == "queued")
+                            .values(status="running", started_at=utc_now()))
+            session.execute(update(PlanRecord)
+                            .where(PlanRecord.id == plan_id, unfinished)
+                            .values(progress=case((PlanRecord.progress < float(fraction),
+                                                   float(fraction)),
+                                                  else_=PlanRecord.progress),
+                                    progress_label=label[:200]))
 
     def close(self) -> list[int]:
         """Stop: in-flight plans are marked failed, workers are stopped; returns their ids."""

@@ -342,14 +342,24 @@ class TelemetryHub:
         for access, _ in vehicles:
             self.ensure(access)
         targets = [VehicleTarget(name, a.url, a.sysid, a.signing_key) for a, name in vehicles]
+        # Mark the flight's start before commanding it: a fast vehicle reaches items (and
+        # moves) while the other vehicles are still being started.
+        with self._lock:
+            before = {}
+            for access, _ in vehicles:
+                state = self._vehicles.get(access.vehicle_id)
+                if state is not None:
+                    before[access.vehicle_id] = (state.flight_start, set(state.reached))
+                    state.flight_start = state.track_offset + len(state.track)
+                    _reset_mission(state)
         async with self._released([a.url for a, _ in vehicles]):
             reports = await self._starter(targets)
         with self._lock:
             for (access, _), report in zip(vehicles, reports, strict=True):
                 state = self._vehicles.get(access.vehicle_id)
-                if report.ok and state is not None:
-                    state.flight_start = state.track_offset + len(state.track)
-                    _reset_mission(state)
+                if not report.ok and state is not None and access.vehicle_id in before:
+                    # Nothing started: the vehicle's earlier flight still stands.
+                    state.flight_start, state.reached = before[access.vehicle_id]
         return reports
 
     def progress(self, plan_id: int, doc: dict[str, Any],

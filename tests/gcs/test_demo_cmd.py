@@ -51,9 +51,8 @@ def test_demo_plans_uploads_flies_and_reports_full_coverage(tmp_path: Path) -> N
     assert [m.group(1) for m in rows] == ["uav1", "uav2", "uav3", "uav4"], done.stdout
     for m in rows:
         distance_m, flight_s, reached, total = (int(g) for g in m.groups()[1:])
-        # The service counts items reached from when it saw the mission start, so under load
-        # it can miss the first ones (take-off, speed change) of a vehicle that set off fast.
-        assert 0 < reached <= total
+        # Every mission item was reached and counted, from take-off to landing.
+        assert reached == total > 0
         # Flying the path takes at least its length at 10 m/s, and the climb and landing more.
         assert distance_m > 0 and flight_s >= distance_m / 10.0
     assert sum(1 for line in lines if re.fullmatch(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 from api_support import service
 
@@ -66,7 +68,9 @@ async def test_duplicate_name_is_a_conflict_and_keeps_the_first(db_url: str) -> 
         assert [v["id"] for v in (await c.get("/vehicles")).json()] == [first["id"]]
 
 
-async def test_signing_key_never_appears_in_any_response(db_url: str) -> None:
+async def test_signing_key_never_appears_in_any_response_or_log(
+        db_url: str, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.DEBUG)
     async with service(db_url) as (_, c):
         responses = []
         responses.append(await c.post("/vehicles", json={
@@ -81,3 +85,12 @@ async def test_signing_key_never_appears_in_any_response(db_url: str) -> None:
             assert KEY_HEX not in r.text.lower(), r.request.url
         assert responses[1].status_code == 409
         assert "signing_key" not in responses[3].json()
+        # A refused key and a failed start (nobody listens on that port) log what went
+        # wrong, never the key itself.
+        responses.append(await c.post("/vehicles", json={
+            "name": "bad", "url": "tcp:127.0.0.1:5760", "signing_key": BAD_KEY_HEX}))
+        responses.append(await c.post(f"/vehicles/{vid}/start"))
+        assert responses[-2].status_code == 422
+        assert BAD_KEY_HEX not in responses[-2].text.lower()
+    assert caplog.records, "the service logged nothing at all"
+    assert KEY_HEX not in caplog.text.lower() and BAD_KEY_HEX not in caplog.text.lower()

@@ -7,11 +7,12 @@ import contextlib
 import socket
 import threading
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Any
 
 import httpx
 import uvicorn
+from fastapi import FastAPI
 
 from api.app import create_app
 from api.settings import Settings
@@ -114,8 +115,12 @@ def wait_plan_sync(client: httpx.Client, plan_id: int,
 
 
 @contextlib.contextmanager
-def live_server(settings: Settings, hub_factory: Any = offline_hub) -> Iterator[str]:
-    """A uvicorn server on a free loopback port in a thread, stopped on exit even on failure."""
+def live_server(settings: Settings, hub_factory: Any = offline_hub,
+                configure: Callable[[FastAPI], None] | None = None) -> Iterator[str]:
+    """A uvicorn server on a free loopback port in a thread, stopped on exit even on failure.
+
+    `configure` may add routes (stand-ins for a test) to the app before it starts.
+    """
     # IPPROTO_TCP named explicitly: asyncio sets TCP_NODELAY on accepted connections only
     # when the listener says so, and without it each keep-alive reply waits ~40 ms for the
     # client's delayed ACK.
@@ -124,7 +129,10 @@ def live_server(settings: Settings, hub_factory: Any = offline_hub) -> Iterator[
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     app = create_app(settings, hub_factory=hub_factory)
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+    if configure is not None:
+        configure(app)
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on",
+                                           timeout_graceful_shutdown=2))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
     try:

@@ -6,7 +6,6 @@ import asyncio
 import contextlib
 import json
 import math
-import socket
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -16,17 +15,16 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-import uvicorn
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import JSONResponse, StreamingResponse
 from playwright.sync_api import Browser, Page, sync_playwright
 
-from api.app import create_app
 from api.settings import Settings
+from api.telemetry import TelemetryHub
 from mavlink_bridge.convert import local_to_geodetic
 from planner.area_doc import area_from_doc
 from sitl_mock.fleet import Fleet
-from tests.api.api_support import AUTH, SERVER_START_TIMEOUT_S, TOKEN, small_area, wait_plan_sync
+from tests.api.api_support import AUTH, TOKEN, live_server, small_area, wait_plan_sync
 
 pytestmark = pytest.mark.socket
 
@@ -63,32 +61,11 @@ def _move_to_front(app: FastAPI, router: APIRouter) -> None:
     app.router.routes[0:0] = added
 
 
-@contextlib.contextmanager
-def serving(db_url: str, extra: Callable[[FastAPI], None] | None = None) -> Iterator[str]:
+def serving(db_url: str, extra: Callable[[FastAPI], None] | None = None
+            ) -> contextlib.AbstractContextManager[str]:
     """The service (plus any stand-in routes) under uvicorn on a free port, always stopped."""
-    app = create_app(Settings(database_url=db_url, token=TOKEN, plan_workers=1))
-    if extra is not None:
-        extra(app)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on",
-                                           timeout_graceful_shutdown=2))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    try:
-        deadline = time.monotonic() + SERVER_START_TIMEOUT_S
-        while not server.started:
-            assert thread.is_alive(), "the server stopped while starting"
-            assert time.monotonic() < deadline, "the server did not start in time"
-            time.sleep(0.02)
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=30)
-        sock.close()
-        assert not thread.is_alive(), "the server did not stop"
+    settings = Settings(database_url=db_url, token=TOKEN, plan_workers=1)
+    return live_server(settings, hub_factory=TelemetryHub, configure=extra)
 
 
 @pytest.fixture(scope="module")

@@ -69,11 +69,9 @@ class SortieProblem:
         hi = np.tile([self.leg_max_m, self.leg_max_m, c.alt_max_m], n)
         self.lower, self.upper = lo, hi
         horizon_s = n * self.leg_max_m * np.sqrt(2) / c.speed_mps
-        box_m = n * self.leg_max_m * np.sqrt(2) + c.min_separation_m
         self.near_others = [track for track in self.others
                             if _can_meet(track, self.start_m, self.start_time_s, horizon_s,
                                          c.speed_mps, c.min_separation_m)]
-        del box_m
 
     def decode(self, positions: np.ndarray) -> np.ndarray:
         """Particles (P, 3 W) -> paths (P, W + 1, 3) starting at the sortie's start."""

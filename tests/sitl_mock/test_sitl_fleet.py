@@ -4,34 +4,16 @@ from __future__ import annotations
 
 import math
 import socket
-from collections.abc import Iterator
 
 import pymap3d
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from sitl_raw_gcs import FleetThread, RawGcs, item_int
+from sitl_raw_gcs import FleetThread, item_int
 
 from sitl_mock.fleet import DEFAULT_HOME, Fleet
 
 pytestmark = pytest.mark.socket
 LAT, LON, ALT = DEFAULT_HOME
-
-
-@pytest.fixture
-def gcs_for() -> Iterator:
-    """Open raw GCS clients and close every one of them, even when the test fails."""
-    opened: list[RawGcs] = []
-
-    def make(url: str, **kw: object) -> RawGcs:
-        g = RawGcs(url, **kw)
-        opened.append(g)
-        return g
-
-    try:
-        yield make
-    finally:
-        for g in opened:
-            g.close()
 
 
 def _consecutive_free_ports(n: int) -> int:

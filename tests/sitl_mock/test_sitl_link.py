@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import random
-from collections.abc import Iterator
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from sitl_raw_gcs import FleetThread, RawGcs, item_int
+from sitl_raw_gcs import FleetThread, item_int
 
 from sitl_mock.fleet import Fleet
 from sitl_mock.link import Faults, FaultyPipe
@@ -62,23 +61,6 @@ def test_faults_reject_bad_probabilities() -> None:
 
 
 # --- over sockets ------------------------------------------------------------------------------
-@pytest.fixture
-def gcs_for() -> Iterator:
-    """Open raw GCS clients and close every one of them, even when the test fails."""
-    opened: list[RawGcs] = []
-
-    def make(url: str, **kw: object) -> RawGcs:
-        g = RawGcs(url, **kw)
-        opened.append(g)
-        return g
-
-    try:
-        yield make
-    finally:
-        for g in opened:
-            g.close()
-
-
 def _mission(n: int) -> list:
     """A home slot and n - 1 waypoints."""
     return [item_int(0, 16, LAT, LON, 0)] + [
